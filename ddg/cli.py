@@ -1,0 +1,49 @@
+"""The ``ddg`` command. Subcommands are dataclasses (tyro builds the CLI from their fields).
+
+Every subcommand has ``--help``; those that print results take ``--json``. Errors that ddg raises on
+purpose (:class:`ddg.DdgError`) print one line, ``ddg: error: ...``, and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Annotated, Union
+
+import tyro
+
+from ddg._commands.demo import Demo
+from ddg._commands.objects import Objects
+from ddg._commands.scene import SceneCommand
+from ddg.errors import DdgError
+
+__all__ = ["main"]
+
+Command = Union[  # noqa: UP007 (tyro reads the Annotated members of a typing.Union)
+    Annotated[Demo, tyro.conf.subcommand("demo")],
+    Annotated[Objects, tyro.conf.subcommand("objects")],
+    Annotated[SceneCommand, tyro.conf.subcommand("scene")],
+]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``ddg`` console script; returns the exit status."""
+    cmd = tyro.cli(
+        Command,
+        args=argv,
+        prog="ddg",
+        description="ddg: dexterous grasping of novel objects from a single view.",
+        config=(tyro.conf.OmitSubcommandPrefixes,),
+    )
+    try:
+        status = cmd.run()
+    except DdgError as e:
+        print(f"ddg: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ddg: interrupted; re-run the same command to resume", file=sys.stderr)
+        return 130
+    return int(status or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
