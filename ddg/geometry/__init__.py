@@ -1,0 +1,53 @@
+"""Rigid-body geometry: poses and quaternions (wxyz), kernels on R^n and on unit quaternions."""
+
+from ddg.geometry._kernels import (
+    antipodal_vmf_logpdf,
+    gaussian_logpdf,
+    kde_logpdf,
+    sample_antipodal_vmf,
+    sample_vmf,
+    se3_kernel_logpdf,
+    vmf_logpdf,
+)
+from ddg.geometry._poses import (
+    as_generator,
+    invert,
+    matrix_to_pose,
+    matrix_to_quat,
+    pose_to_matrix,
+    quat_angle,
+    quat_canonical,
+    quat_conjugate,
+    quat_multiply,
+    quat_normalize,
+    quat_rotate,
+    quat_slerp,
+    quat_to_matrix,
+    random_quaternions,
+    transform_points,
+)
+
+__all__ = [
+    "antipodal_vmf_logpdf",
+    "as_generator",
+    "gaussian_logpdf",
+    "invert",
+    "kde_logpdf",
+    "matrix_to_pose",
+    "matrix_to_quat",
+    "pose_to_matrix",
+    "quat_angle",
+    "quat_canonical",
+    "quat_conjugate",
+    "quat_multiply",
+    "quat_normalize",
+    "quat_rotate",
+    "quat_slerp",
+    "quat_to_matrix",
+    "random_quaternions",
+    "sample_antipodal_vmf",
+    "sample_vmf",
+    "se3_kernel_logpdf",
+    "transform_points",
+    "vmf_logpdf",
+]
