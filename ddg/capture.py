@@ -81,7 +81,9 @@ class SceneCapture:
             if v.view_id == view_id:
                 return v
         kept = [v.view_id for v in self.views]
-        raise SensingError(f"view {view_id} is not a kept view of {self.scene.scene_id}; kept: {kept}")
+        raise SensingError(
+            f"view {view_id} is not a kept view of {self.scene.scene_id}; kept: {kept}"
+        )
 
 
 def scene_meshes(scene: Scene, obj: ObjectModel) -> list[tuple[trimesh.Trimesh, int]]:
@@ -125,6 +127,8 @@ def render_view(
     scene: Scene, renderer: DepthRenderer, view: View, noise: bool = True
 ) -> CapturedView:
     """Render one view of a scene with the noise streams that belong to its view id."""
-    frame = renderer.render(view, rng=np.random.default_rng([scene.seed, 1, view.view_id]), noise=noise)
+    frame = renderer.render(
+        view, rng=np.random.default_rng([scene.seed, 1, view.view_id]), noise=noise
+    )
     cloud = frame_to_cloud(frame, np.random.default_rng([scene.seed, 2, view.view_id]))
     return CapturedView(frame, cloud)

@@ -61,8 +61,6 @@ class SceneConfig:
     """Widest object the hand can enclose, metres (DLR/HIT-II-like hand, fingers spread)."""
     xy_range: float = 0.03
     """Half-width of the uniform object placement square around the table centre, metres."""
-    stable_pose_samples: int = 200
-    """Random drops used to estimate stable-pose probabilities for fully rotated classes."""
     mass_range: tuple[float, float] | None = None
     """Override of the class mass range, kg (needed for a user's mesh, which has no class)."""
 
@@ -105,7 +103,7 @@ class Scene:
         return pose_to_matrix(np.asarray(self.position), np.asarray(self.quat_wxyz))
 
     def place(self, mesh: trimesh.Trimesh) -> trimesh.Trimesh:
-        """A copy of an object-frame mesh (object, fixture or part) scaled and posed in the world."""
+        """A copy of an object-frame mesh (object, fixture, part) scaled and posed in the world."""
         out = mesh.copy()
         out.apply_scale(self.scale)
         out.apply_transform(self.T_world_object)
@@ -149,24 +147,41 @@ def _scale_bounds(obj: ObjectModel, config: SceneConfig) -> tuple[float, float]:
     return lo, hi
 
 
-def _resting_quat(obj: ObjectModel, rng: np.random.Generator, config: SceneConfig) -> np.ndarray:
+def _resting_quat(obj: ObjectModel, rng: np.random.Generator) -> np.ndarray:
     """Orientation before yaw: identity for upright classes, a sampled stable pose otherwise."""
     from ddg.objects import FULL_ROTATION_CLASSES
 
     if obj.cls not in FULL_ROTATION_CLASSES or obj.fixture is not None:
         return np.array([1.0, 0.0, 0.0, 0.0])
+    rotations, probs = _stable_poses(obj.mesh)
+    if len(rotations) == 0:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    return rotations[rng.choice(len(rotations), p=probs)]
+
+
+_STABLE_CACHE: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _stable_poses(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
+    """(K, 4) wxyz resting orientations of a mesh and their (K,) probabilities, cached by content.
+
+    trimesh's quasi-static analysis on the convex hull with the true centre of mass; with no
+    perturbation of the centre of mass (sigma = 0) one pass is exact, so n_samples = 1.
+    """
     import trimesh.poses
 
     from ddg.geometry import matrix_to_quat
+    from ddg.objects import mesh_hash
 
-    transforms, probs = trimesh.poses.compute_stable_poses(
-        obj.mesh, n_samples=config.stable_pose_samples, threshold=0.0, sigma=0.0
-    )
-    if len(transforms) == 0:
-        return np.array([1.0, 0.0, 0.0, 0.0])
-    probs = np.asarray(probs, dtype=np.float64)
-    k = rng.choice(len(transforms), p=probs / probs.sum())
-    return matrix_to_quat(np.asarray(transforms[k])[:3, :3])
+    key = mesh_hash(mesh)
+    if key not in _STABLE_CACHE:
+        transforms, probs = trimesh.poses.compute_stable_poses(
+            mesh.convex_hull, center_mass=mesh.center_mass, n_samples=1, threshold=0.0, sigma=0.0
+        )
+        probs = np.asarray(probs, dtype=np.float64)
+        quats = matrix_to_quat(np.asarray(transforms).reshape(-1, 4, 4)[:, :3, :3])
+        _STABLE_CACHE[key] = (quats, probs / probs.sum() if len(probs) else probs)
+    return _STABLE_CACHE[key]
 
 
 def sample_scene(
@@ -198,7 +213,7 @@ def sample_scene(
         )
     mass = float(rng.uniform(m_lo, m_hi))
     friction = float(rng.uniform(*config.friction_range))
-    q_rest = _resting_quat(obj, rng, config)
+    q_rest = _resting_quat(obj, rng)
     yaw = rng.uniform(0.0, 2.0 * np.pi)
     q_yaw = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
     q = quat_multiply(q_yaw, q_rest)

@@ -19,7 +19,7 @@ def default_library_root() -> Path:
 
 @dataclasses.dataclass
 class ObjectsBuild:
-    """Build the 294-object library (meshes and CoACD convex parts); interrupt and re-run to resume."""
+    """Build the 294-object library (meshes, CoACD convex parts); interrupt, re-run to resume."""
 
     root: Path = dataclasses.field(default_factory=default_library_root)
     """Library directory."""
@@ -31,7 +31,9 @@ class ObjectsBuild:
     def run(self) -> int:
         from ddg.objects import ObjectLibrary
 
-        ObjectLibrary(self.root).build(ids=list(self.ids) or None, progress=True, workers=self.workers)
+        ObjectLibrary(self.root).build(
+            ids=list(self.ids) or None, progress=True, workers=self.workers
+        )
         return 0
 
 
@@ -52,11 +54,14 @@ class ObjectsList:
         specs = [
             s
             for s in library_specs()
-            if (self.cls is None or s.cls == self.cls) and (self.split is None or s.split == self.split)
+            if (self.cls is None or s.cls == self.cls)
+            and (self.split is None or s.split == self.split)
         ]
         _check_filter("class", self.cls, {s.cls for s in library_specs()})
         _check_filter("split", self.split, {s.split for s in library_specs()})
-        rows = [{"id": s.object_id, "class": s.cls, "split": s.split, "seed": s.seed} for s in specs]
+        rows = [
+            {"id": s.object_id, "class": s.cls, "split": s.split, "seed": s.seed} for s in specs
+        ]
         emit_json(rows) if self.json else emit_table(rows)
         return 0
 

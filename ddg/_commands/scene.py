@@ -14,7 +14,9 @@ from ddg._commands._source import ObjectSource
 class SceneCommand:
     """Sample a scene (pose, scale, mass, friction) and render its 20 single views."""
 
-    source: tyro.conf.OmitArgPrefixes[ObjectSource] = dataclasses.field(default_factory=ObjectSource)
+    source: tyro.conf.OmitArgPrefixes[ObjectSource] = dataclasses.field(
+        default_factory=ObjectSource
+    )
     seed: int = 0
     """Scene seed: the same seed gives the same scene and views, bit for bit."""
     views: int = 20
