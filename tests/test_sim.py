@@ -1,0 +1,225 @@
+"""The grasp trial: outcomes and causes, validation, determinism, recording, files, workers."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from ddg.errors import ConfigError, HandError, SimError
+from ddg.hands import load_hand
+from ddg.sim import (
+    Cause,
+    ObjectRecipe,
+    Outcome,
+    Phase,
+    TrialConfig,
+    TrialRecording,
+    build_model,
+    load_grasps,
+    power_grasp_for_cylinder,
+    simulate,
+    simulate_from_file,
+    simulate_many,
+    straight_approach,
+)
+
+RADIUS, HEIGHT, MASS = 0.033, 0.12, 0.3
+
+
+def _can() -> trimesh.Trimesh:
+    can = trimesh.creation.cylinder(radius=RADIUS, height=HEIGHT, sections=32)
+    can.apply_translation([0.0, 0.0, HEIGHT / 2])
+    return can
+
+
+@pytest.fixture(scope="module")
+def hand():
+    return load_hand("dlr2")
+
+
+@pytest.fixture(scope="module")
+def can_models(hand):
+    """Compiled can scenes keyed by friction (built once: compiling is the slow part)."""
+    return {
+        f: build_model(hand, [_can()], np.zeros(3), np.array([1.0, 0, 0, 0]), MASS, f)
+        for f in (1.0, 0.05)
+    }
+
+
+@pytest.fixture(scope="module")
+def grasp(hand):
+    return power_grasp_for_cylinder(hand, np.zeros(3), RADIUS, HEIGHT)
+
+
+@pytest.fixture(scope="module")
+def success(can_models, grasp):
+    return simulate(can_models[1.0], grasp)
+
+
+def test_scripted_power_grasp_of_a_can_succeeds(success):
+    assert success.outcome == Outcome.SUCCESS and success.cause is None
+    dt_lift, dr_lift, dt_hold, dr_hold = success.lift_drift
+    assert 0 <= dt_lift < 0.03 and 0 <= dt_hold < 0.03
+    assert 0 <= dr_lift < 0.5 and 0 <= dr_hold < 0.5
+    assert success.sim_time == pytest.approx(success.n_steps * 0.002)
+    assert not success.pushed
+
+
+def test_recording_covers_every_phase_at_about_33_hz(success, hand):
+    rec = success.recording
+    assert set(np.unique(rec.phase)) == {Phase.APPROACH, Phase.CLOSE, Phase.LIFT, Phase.HOLD}
+    rate = 1.0 / np.median(np.diff(rec.time))
+    assert 25 <= rate <= 50
+    assert rec.wrist.dtype == np.float32 and rec.joints.shape == (rec.n_frames, hand.n_joints)
+    # In the hold, the object is a metre up and touched by the hand.
+    last = rec.contacts(-1)
+    assert rec.object_pose[-1, 2] > 0.9 and len(last["force"]) > 0
+    assert np.all(last["force"] >= 0) and np.all(last["link"] < len(hand.links))
+    np.testing.assert_allclose(np.linalg.norm(last["normal"], axis=1), 1.0, atol=1e-5)
+
+
+def test_recording_round_trips_through_arrays(success):
+    rec = success.recording
+    back = TrialRecording.from_arrays(rec.to_arrays())
+    for k, v in rec.to_arrays().items():
+        np.testing.assert_array_equal(getattr(back, k), v)
+    wrist, q, obj = rec.pose_at(float(rec.time[5]))
+    np.testing.assert_allclose(wrist, rec.wrist[5], atol=1e-6)
+    bad = rec.to_arrays() | {"contact_force": rec.contact_force[:-1]}
+    with pytest.raises(Exception, match="inconsistent shapes"):
+        TrialRecording.from_arrays(bad)
+
+
+def test_low_friction_can_drops_in_lift(can_models, grasp):
+    r = simulate(can_models[0.05], grasp, TrialConfig(record=False))
+    assert (r.outcome, r.cause) == (Outcome.FAILURE, Cause.DROPPED_IN_LIFT)
+    assert np.isnan(r.lift_drift[2])  # the hold never happened
+
+
+def test_opening_the_hand_at_hold_drops_the_can(can_models, grasp):
+    r = simulate(can_models[1.0], grasp, TrialConfig(open_at_hold=True, record=False))
+    assert (r.outcome, r.cause) == (Outcome.FAILURE, Cause.DROPPED_IN_HOLD)
+    assert r.lift_drift[2] > 0.05
+
+
+def test_path_through_the_table_collides_without_dynamics(can_models, grasp):
+    w = grasp.copy()
+    w[:, 2] = np.linspace(0.3, -0.05, len(w))  # dive through the table top
+    w[:, 0] -= 0.3  # away from the can: the table alone must decide
+    r = simulate(can_models[1.0], w)
+    assert (r.outcome, r.cause) == (Outcome.COLLIDED, Cause.COLLIDED_TABLE)
+    assert r.n_steps == 0 and r.recording is None
+
+
+def test_precheck_ignores_the_object(can_models, grasp):
+    w = grasp.copy()
+    w[:, 0] += 0.05  # the last waypoints put the palm inside the can, clear of the table
+    r = simulate(can_models[1.0], w, TrialConfig(record=False))
+    assert r.outcome != Outcome.COLLIDED and r.n_steps > 0
+
+
+def test_empty_grasp_far_from_the_object_has_no_contact(can_models, grasp):
+    w = grasp.copy()
+    w[:, 1] += 0.4
+    r = simulate(can_models[1.0], w, TrialConfig(record=False))
+    assert (r.outcome, r.cause) == (Outcome.FAILURE, Cause.NO_CONTACT)
+
+
+def test_single_waypoint_is_a_valid_grasp(can_models, grasp):
+    r = simulate(can_models[1.0], grasp[-1:], TrialConfig(record=False))
+    assert r.outcome in (Outcome.SUCCESS, Outcome.FAILURE)
+
+
+@pytest.mark.parametrize(
+    "mutate, match",
+    [
+        (lambda w: w[:, :-1], "shape"),
+        (lambda w: np.where(np.arange(w.shape[1]) == 9, np.nan, w), "non-finite"),
+        (lambda w: np.where(np.arange(w.shape[1]) == 8, 3.0, w), "outside"),
+    ],
+    ids=["wrong_length", "nan", "joint_out_of_limits"],
+)
+def test_bad_grasp_vectors_raise_hand_error(can_models, grasp, mutate, match):
+    with pytest.raises(HandError, match=match):
+        simulate(can_models[1.0], mutate(grasp.copy()))
+
+
+def test_same_scene_and_grasp_give_identical_results(can_models, grasp, success):
+    again = simulate(can_models[1.0], grasp)
+    assert (again.outcome, again.cause, again.n_steps) == (
+        success.outcome,
+        success.cause,
+        success.n_steps,
+    )
+    assert again.lift_drift == success.lift_drift
+    for k, v in success.recording.to_arrays().items():
+        np.testing.assert_array_equal(again.recording.to_arrays()[k], v, err_msg=k)
+
+
+def test_blow_up_is_reported_as_sim_unstable(can_models, grasp):
+    def inject(phase, model, data):
+        if phase == "lift":
+            data.qvel[0] = np.nan
+
+    r = simulate(can_models[1.0], grasp, TrialConfig(record=False), hook=inject)
+    assert (r.outcome, r.cause) == (Outcome.FAILURE, Cause.SIM_UNSTABLE)
+
+
+def test_trial_config_rejects_bad_values():
+    with pytest.raises(ConfigError, match="timestep"):
+        TrialConfig(timestep=0)
+    with pytest.raises(ConfigError, match="control_every"):
+        TrialConfig(control_every=0)
+
+
+def test_simulate_rejects_unknown_targets(grasp):
+    with pytest.raises(SimError, match="Scene, an ObjectRecipe or a SimModel"):
+        simulate("not a scene", grasp)
+
+
+def test_straight_approach_ends_at_the_grasp(hand):
+    q = hand.open_config
+    w = straight_approach(np.array([0.1, 0.2, 0.3]), np.array([1.0, 0, 0, 0]), q, [1, 0, 0], 0.1)
+    assert w.shape == (10, hand.waypoint_dim)
+    np.testing.assert_allclose(w[-1, :3], [0.1, 0.2, 0.3])
+    np.testing.assert_allclose(w[0, :3], [0.0, 0.2, 0.3])
+
+
+def test_grasp_files_are_read_and_checked(tmp_path, hand, grasp):
+    dim = hand.waypoint_dim
+    npz = tmp_path / "g.npz"
+    np.savez(npz, waypoints=np.stack([grasp, grasp]), grasp_type=np.array([1, 2]))
+    w, gt = load_grasps(npz, dim)
+    assert w.shape == (2, 10, dim) and gt.tolist() == [1, 2]
+    js = tmp_path / "g.json"
+    js.write_text(json.dumps([{"waypoints": grasp.tolist(), "grasp_type": 3}]))
+    w, gt = load_grasps(js, dim)
+    assert w.shape == (1, 10, dim) and gt.tolist() == [3]
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, waypoints=np.zeros((2, 10, dim - 1)))
+    with pytest.raises(HandError, match=rf"bad.npz.*expected \(N, W, {dim}\)"):
+        load_grasps(bad, dim)
+
+
+def test_simulate_from_file_and_workers_match_in_process(tmp_path, grasp):
+    recipe = ObjectRecipe.from_parts([_can()], mass=MASS, friction=1.0)
+    far = grasp.copy()
+    far[:, 1] += 0.4
+    path = tmp_path / "g.npz"
+    np.savez(path, waypoints=np.stack([grasp, far]), grasp_type=np.array([4, 5]))
+    local = simulate_from_file(recipe, path, config=TrialConfig(record=False))
+    assert [r.cause for r in local] == [None, Cause.NO_CONTACT]
+    assert [r.grasp_type for r in local] == [4, 5]
+    pooled = simulate_many(
+        [(recipe, grasp, 4), (recipe, far, 5)],
+        workers=2,
+        progress=False,
+        config=TrialConfig(record=False),
+    )
+    assert [r.to_dict() | {"wall_time": 0} for r in pooled] == [
+        r.to_dict() | {"wall_time": 0} for r in local
+    ]
+    json.dumps([r.to_dict() for r in pooled])
