@@ -14,6 +14,7 @@ import tyro
 from ddg._commands.demo import Demo
 from ddg._commands.objects import Objects
 from ddg._commands.scene import SceneCommand
+from ddg._commands.simulate import Simulate
 from ddg.errors import DdgError
 
 __all__ = ["main"]
@@ -22,6 +23,7 @@ Command = Union[  # noqa: UP007 (tyro reads the Annotated members of a typing.Un
     Annotated[Demo, tyro.conf.subcommand("demo")],
     Annotated[Objects, tyro.conf.subcommand("objects")],
     Annotated[SceneCommand, tyro.conf.subcommand("scene")],
+    Annotated[Simulate, tyro.conf.subcommand("simulate")],
 ]
 
 

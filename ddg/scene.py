@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ddg.errors import SceneError, known
-from ddg.geometry import as_generator, pose_to_matrix, quat_multiply, quat_to_matrix
+from ddg.geometry import as_generator, pose_to_matrix, quat_canonical, quat_multiply, quat_to_matrix
 
 if TYPE_CHECKING:
     import trimesh
@@ -41,7 +41,9 @@ __all__ = [
     "SCALE_RANGE",
     "Scene",
     "SceneConfig",
+    "parse_scene_id",
     "sample_scene",
+    "scene_from_id",
     "scene_seed",
 ]
 
@@ -216,7 +218,7 @@ def sample_scene(
     q_rest = _resting_quat(obj, rng)
     yaw = rng.uniform(0.0, 2.0 * np.pi)
     q_yaw = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
-    q = quat_multiply(q_yaw, q_rest)
+    q = quat_canonical(quat_multiply(q_yaw, q_rest))
     xy = rng.uniform(-config.xy_range, config.xy_range, size=2)
     # Rest the lowest point of the rotated, scaled mesh (or its stand) on the table, and centre
     # its footprint on the sampled xy (a tipped-over mug's origin is off its footprint centre).
@@ -225,7 +227,7 @@ def sample_scene(
     centre = 0.5 * (v_world.min(axis=0) + v_world.max(axis=0))
     position = (float(xy[0] - centre[0]), float(xy[1] - centre[1]), float(-v_world[:, 2].min()))
     return Scene(
-        scene_id=scene_id or f"{obj.object_id}-{seed % 10**8:08d}",
+        scene_id=scene_id or f"{obj.object_id}-{seed}",
         object_id=obj.object_id,
         cls=obj.cls,
         split=obj.split,
@@ -236,3 +238,22 @@ def sample_scene(
         friction=friction,
         seed=int(seed),
     )
+
+
+def parse_scene_id(scene_id: str) -> tuple[str, int]:
+    """``"mug_007-42"`` → ``("mug_007", 42)``: a library scene id is its object id and seed."""
+    object_id, sep, seed = scene_id.rpartition("-")
+    if not sep or not object_id or not seed.isdigit():
+        raise SceneError(
+            f"scene id {scene_id!r} is not of the form OBJECT-SEED (e.g. mug_007-42); "
+            "see `ddg objects list` for object ids"
+        )
+    return object_id, int(seed)
+
+
+def scene_from_id(scene_id: str, config: SceneConfig | None = None) -> Scene:
+    """Re-create a library scene from its id (object id + seed), bit for bit."""
+    from ddg.objects import make_object
+
+    object_id, seed = parse_scene_id(scene_id)
+    return sample_scene(make_object(object_id), seed, config, scene_id=scene_id)

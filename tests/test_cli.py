@@ -1,0 +1,118 @@
+"""The `ddg` command: help for every subcommand, JSON output, one clear error per bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from ddg.cli import main
+
+SUBCOMMANDS = [
+    ["demo"],
+    ["objects"],
+    ["objects", "build"],
+    ["objects", "list"],
+    ["scene"],
+    ["simulate"],
+]
+
+
+@pytest.mark.parametrize("argv", SUBCOMMANDS, ids=" ".join)
+def test_every_subcommand_has_help(argv, capsys):
+    with pytest.raises(SystemExit) as e:
+        main([*argv, "--help"])
+    assert e.value.code == 0
+    assert "usage: ddg" in capsys.readouterr().out
+
+
+def run_json(argv, capsys):
+    assert main([*argv, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_objects_list_filters_by_class_and_split(capsys):
+    rows = run_json(["objects", "list", "--class", "mug"], capsys)
+    assert rows and all(r["class"] == "mug" for r in rows)
+    test_rows = run_json(["objects", "list", "--split", "test"], capsys)
+    assert len(test_rows) == 44
+
+
+def test_unknown_class_is_one_clear_error(capsys):
+    assert main(["objects", "list", "--class", "mugg"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown class 'mugg'" in err and "bottle" in err and err.count("\n") == 1
+
+
+def test_scene_prints_kept_views_as_json(capsys):
+    out = run_json(["scene", "--object", "can_000", "--seed", "3", "--views", "4"], capsys)
+    assert out["scene"]["scene_id"] == "can_000-3"
+    assert len(out["views"]) + len(out["discarded"]) == 4
+    assert all(v["points"] >= 250 for v in out["views"])
+
+
+def test_scene_from_a_missing_mesh_file_names_it(tmp_path, capsys):
+    missing = tmp_path / "nope.obj"
+    assert main(["scene", "--mesh", str(missing)]) == 2
+    assert str(missing) in capsys.readouterr().err
+
+
+def test_scene_from_a_mesh_in_millimetres_suggests_a_scale(tmp_path, capsys):
+    path = tmp_path / "mug_mm.stl"
+    trimesh.creation.cylinder(radius=40.0, height=100.0).export(path)
+    assert main(["scene", "--mesh", str(path)]) == 2
+    assert "--scale 0.001" in capsys.readouterr().err
+    out = run_json(["scene", "--mesh", str(path), "--scale", "0.001", "--views", "3"], capsys)
+    assert out["scene"]["cls"] == "user"
+
+
+def test_scene_needs_exactly_one_source(capsys):
+    assert main(["scene"]) == 2
+    assert "exactly one" in capsys.readouterr().err
+
+
+def test_demo_writes_a_picture(tmp_path, capsys):
+    out = tmp_path / "demo.png"
+    summary = run_json(["demo", "--object", "can_000", "--out", str(out)], capsys)
+    assert out.stat().st_size > 10_000
+    assert summary["points"] >= 250
+
+
+@pytest.fixture(scope="module")
+def can_grasps(tmp_path_factory):
+    from ddg.hands import load_hand
+    from ddg.objects import make_object
+    from ddg.scene import scene_from_id
+    from ddg.sim import power_grasp_for_cylinder
+
+    sc = scene_from_id("can_000-3")
+    ext = make_object("can_000").mesh.extents * sc.scale
+    w = power_grasp_for_cylinder(
+        load_hand("dlr2"), np.array([sc.position[0], sc.position[1], 0.0]), ext[0] / 2, ext[2]
+    )
+    through_table = w.copy()
+    through_table[:, 2] -= 0.2
+    path = tmp_path_factory.mktemp("grasps") / "grasps.npz"
+    np.savez(path, waypoints=np.stack([w, through_table]), grasp_type=np.array([6, 6]))
+    return path
+
+
+def test_simulate_runs_each_grasp_of_a_file(can_grasps, capsys):
+    rows = run_json(["simulate", "--scene", "can_000-3", "--grasps", str(can_grasps)], capsys)
+    assert [r["outcome"] for r in rows] == ["success", "collided"]
+    assert rows[1]["cause"] == "collided_table"
+
+
+def test_simulate_rejects_a_grasp_file_of_the_wrong_shape(tmp_path, capsys):
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, waypoints=np.zeros((2, 10, 26)))
+    assert main(["simulate", "--scene", "can_000-3", "--grasps", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "27" in err
+
+
+def test_simulate_rejects_a_malformed_scene_id(can_grasps, capsys):
+    assert main(["simulate", "--scene", "can_000", "--grasps", str(can_grasps)]) == 2
+    assert "OBJECT-SEED" in capsys.readouterr().err
