@@ -1,7 +1,8 @@
 """The exception root of ddg and its few subclasses.
 
-Every error that ddg raises on bad input is a :class:`DdgError`. Messages name the offending file
-or value and say what would have been valid, e.g. ``unknown class 'mugg'; known: ball, bottle, ...``.
+Every error that ddg raises on bad input is a :class:`DdgError`. Messages name the offending
+file or value and say what would have been valid, e.g.
+``unknown class 'mugg'; known: ball, bottle, ...``.
 """
 
 from __future__ import annotations
