@@ -2,7 +2,7 @@
 
 Builds a scene, renders its single view I0, computes the cloud's surface features and writes one
 picture: the depth image, the EM's three input channels, and the world-frame cloud coloured by
-mean curvature with the other views' camera positions.
+mean curvature.
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ def _write_picture(path: Path, scene, cap, first, feats, img) -> None:
     import matplotlib.pyplot as plt
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig = plt.figure(figsize=(16, 4.6))
+    fig = plt.figure(figsize=(18, 4.6))
     ax = fig.add_subplot(1, 5, 1)
     d = np.where(first.frame.depth > 0, first.frame.depth, np.nan)
     ax.imshow(d, cmap="viridis")
@@ -89,9 +89,7 @@ def _write_picture(path: Path, scene, cap, first, feats, img) -> None:
     p = feats.points[ok]
     h = np.clip(feats.mean_curvature[ok], -60, 60)
     ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=h, s=1, cmap="coolwarm")
-    cams = np.array([v.view.position for v in cap.views])
-    ax.scatter(cams[:, 0], cams[:, 1], cams[:, 2], c="k", s=8, marker="^")
-    ax.set_title(f"{scene.cls} cloud, H (1/m); cameras")
+    ax.set_title(f"{scene.cls} cloud (world), mean curvature")
     ax.set_box_aspect((1, 1, 1))
     c = p.mean(axis=0)
     r = 0.12
