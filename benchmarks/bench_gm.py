@@ -1,0 +1,71 @@
+"""GM1 timings on one core: query-density build per grasp model, and a full 10 × 10 proposal.
+
+Run: ``.venv/bin/python benchmarks/bench_gm.py``. Until the real demonstrations exist, the ten
+grasp models are copies of the synthetic can demonstration's model with ten grasp types. Each
+figure is printed with its goal and a ratio against a baseline measured in the same run.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import dataclasses  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from ddg.gm import GM1, learn_grasp_model, object_model, transfer  # noqa: E402
+from ddg.gm._synthetic import synthetic_can_demonstration  # noqa: E402
+from ddg.hands import fk  # noqa: E402
+
+
+def _best_of(fn, n: int) -> float:
+    """Smallest wall time of n runs, s."""
+    out = []
+    for _ in range(n):
+        t = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t)
+    return min(out)
+
+
+def main() -> None:
+    demo, cap = synthetic_can_demonstration(0)
+    model = learn_grasp_model(demo)
+    models = [dataclasses.replace(model, name=f"copy{t}", grasp_type=t) for t in range(10)]
+    gm1 = GM1(models)
+    view = cap.views[len(demo.viewpoints)]
+    pts, vp = view.cloud.points, view.view.position
+    om = object_model(pts, vp)
+    print(f"cloud {len(pts)} points, {len(om)} features; {len(model.contacts)} contact models")
+
+    t_build = _best_of(lambda: [transfer(c, om, i) for i, c in enumerate(model.contacts)], 10)
+    print(
+        f"query densities, one grasp model: {t_build * 1e3:.1f} ms (goal <= 50 ms; paper < 0.5 s)"
+    )
+
+    qd = transfer(model.contacts[0], om, 0)
+    poses = qd.sample(0, 1000)
+    t_fast = _best_of(lambda: qd.evaluate(poses), 5)
+    t_dense = _best_of(lambda: qd.evaluate_dense(poses), 3)
+    print(
+        f"query density evaluation, 1000 poses x {len(qd)} kernels: {t_fast * 1e3:.2f} ms "
+        f"truncated vs {t_dense * 1e3:.1f} ms dense (x{t_dense / t_fast:.0f} faster)"
+    )
+
+    gm1.propose(pts, vp, 0, per_type=10)  # warm caches (hand model, FK tree)
+    t_prop = _best_of(lambda: gm1.propose(pts, vp, 0, per_type=10), 3)
+    n = gm1.params.n_candidates
+    w = np.tile(np.concatenate([np.zeros(3), [1.0, 0, 0, 0], gm1.hand.open_config]), (n, 1))
+    t_fk = _best_of(lambda: fk(gm1.hand, w), 20)
+    print(
+        f"proposal, 10 grasp models x 10 kept grasps: {t_prop:.2f} s (goal <= 5 s); "
+        f"= {t_prop / t_fk:.0f} FK batches of {n} ({t_fk * 1e3:.2f} ms each)"
+    )
+
+
+if __name__ == "__main__":
+    main()
