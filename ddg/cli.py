@@ -12,7 +12,9 @@ from typing import Annotated, Union
 import tyro
 
 from ddg._commands.demo import Demo
+from ddg._commands.eval_gm import EvalGm
 from ddg._commands.objects import Objects
+from ddg._commands.propose import Propose
 from ddg._commands.scene import SceneCommand
 from ddg._commands.simulate import Simulate
 from ddg.errors import DdgError
@@ -21,7 +23,9 @@ __all__ = ["main"]
 
 Command = Union[  # noqa: UP007 (tyro reads the Annotated members of a typing.Union)
     Annotated[Demo, tyro.conf.subcommand("demo")],
+    Annotated[EvalGm, tyro.conf.subcommand("eval-gm")],
     Annotated[Objects, tyro.conf.subcommand("objects")],
+    Annotated[Propose, tyro.conf.subcommand("propose")],
     Annotated[SceneCommand, tyro.conf.subcommand("scene")],
     Annotated[Simulate, tyro.conf.subcommand("simulate")],
 ]

@@ -71,6 +71,20 @@ class Proposals:
         """Indices of the ``n`` best proposals, best first."""
         return np.argsort(self.rank, kind="stable")[:n]
 
+    def top(self, n: int) -> Proposals:
+        """The ``n`` best proposals, best first and re-ranked 0..n−1 (densities kept whole)."""
+        if not (isinstance(n, int | np.integer) and n >= 1):
+            raise ConfigError(f"top must be an int >= 1; got {n!r}")
+        idx = self.best(n)
+        return dataclasses.replace(
+            self,
+            waypoints=self.waypoints[idx],
+            grasp_type=self.grasp_type[idx],
+            likelihood=self.likelihood[idx],
+            rank=np.arange(len(idx)),
+            model_index=self.model_index[idx],
+        )
+
     def query_samples(self, grasp_type: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Link name → (positions (K, 3) m, weights (K,)) of the query densities of every model
         of ``grasp_type`` (weights sum to 1 per model and link)."""
