@@ -116,3 +116,17 @@ def test_simulate_rejects_a_grasp_file_of_the_wrong_shape(tmp_path, capsys):
 def test_simulate_rejects_a_malformed_scene_id(can_grasps, capsys):
     assert main(["simulate", "--scene", "can_000", "--grasps", str(can_grasps)]) == 2
     assert "OBJECT-SEED" in capsys.readouterr().err
+
+
+def test_simulate_a_mesh_of_your_own_at_the_origin(tmp_path, capsys):
+    from ddg.hands import load_hand
+    from ddg.sim import power_grasp_for_cylinder
+
+    mesh = tmp_path / "can.stl"
+    trimesh.creation.cylinder(radius=0.033, height=0.12, sections=48).export(mesh)
+    w = power_grasp_for_cylinder(load_hand("dlr2"), np.zeros(3), 0.033, 0.12)
+    grasps = tmp_path / "g.npz"
+    np.savez(grasps, waypoints=w[None])
+    argv = ["simulate", "--mesh", str(mesh), "--mass", "0.3", "--grasps", str(grasps)]
+    rows = run_json(argv, capsys)
+    assert [r["outcome"] for r in rows] == ["success"]

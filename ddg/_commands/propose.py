@@ -6,8 +6,10 @@ import dataclasses
 from pathlib import Path
 from typing import Literal
 
+import tyro
+
 from ddg._commands._output import emit_json, emit_table
-from ddg._commands._target import resolve_scene
+from ddg._commands._target import SceneTarget
 
 
 @dataclasses.dataclass
@@ -16,16 +18,7 @@ class Propose:
 
     out: Path
     """Where to write the proposals (.npz): trajectories, types, likelihoods, ranks, densities."""
-    scene: str | None = None
-    """Library scene id OBJECT-SEED, e.g. mug_007-42."""
-    mesh: Path | None = None
-    """A mesh file of your own instead: upright, base at z = 0, at the world origin."""
-    scale: float = 1.0
-    """Scale applied to --mesh (e.g. 0.001 for a file in millimetres)."""
-    mass: float = 0.15
-    """Mass of a --mesh object, kg."""
-    friction: float = 1.0
-    """Friction of a --mesh object (MuJoCo units)."""
+    target: tyro.conf.OmitArgPrefixes[SceneTarget] = dataclasses.field(default_factory=SceneTarget)
     view: int = 0
     """Which of the scene's 20 views to propose from (0: the generating view I0)."""
     gm: Literal["gm1"] = "gm1"
@@ -46,7 +39,7 @@ class Propose:
         from ddg.gm import GRASP_TYPES
         from ddg.gm._pretrained import default_gm1
 
-        scene, obj = resolve_scene(self.scene, self.mesh, self.scale, self.mass, self.friction)
+        scene, obj = self.target.resolve()
         view = capture_scene(scene, obj).view(self.view)
         gm = default_gm1(self.hand)
         props = gm.propose(view.cloud.points, view.view.position, self.seed, per_type=self.per_type)
