@@ -1,0 +1,113 @@
+"""DuckDB queries over the committed Parquet shards of a store (filters pushed into the scan)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import duckdb
+import pyarrow as pa
+
+from ddg.data._layout import Layout
+from ddg.data._schema import GRASPS_SCHEMA, SCENES_SCHEMA
+from ddg.data._where import check_columns, order_sql, where_sql
+from ddg.errors import ConfigError, DatasetError
+
+__all__ = ["IndexQuery"]
+
+_SCHEMAS = {"grasps": GRASPS_SCHEMA, "scenes": SCENES_SCHEMA}
+
+
+def _sql_list(paths: Sequence[str]) -> str:
+    return "[" + ", ".join("'" + p.replace("'", "''") + "'" for p in paths) + "]"
+
+
+class IndexQuery:
+    """Runs validated SELECTs over ``index/<kind>/*.parquet`` of the committed shards.
+
+    The file list is taken afresh for every query, so a reader sees each shard the moment it
+    is committed, and never an uncommitted or superseded one.
+    """
+
+    def __init__(self, layout: Layout) -> None:
+        self.layout = layout
+        self._con: duckdb.DuckDBPyConnection | None = None
+
+    @property
+    def con(self) -> duckdb.DuckDBPyConnection:
+        if self._con is None:
+            self._con = duckdb.connect(":memory:")
+        return self._con
+
+    def close(self) -> None:
+        if self._con is not None:
+            self._con.close()
+            self._con = None
+
+    def files(self, kind: str, shards: Sequence[str] | None = None) -> list[str]:
+        shards = self.layout.committed_shards() if shards is None else shards
+        folder = self.layout.grasps_dir if kind == "grasps" else self.layout.scenes_dir
+        return [str(folder / f"{s}.parquet") for s in shards]
+
+    def columns(self, kind: str) -> tuple[str, ...]:
+        return tuple(_SCHEMAS[kind].names)
+
+    def _source(self, files: list[str]) -> str:
+        return f"read_parquet({_sql_list(files)}, union_by_name = true)"
+
+    def _run(self, kind: str, sql_of, params=None) -> pa.Table | None:
+        for attempt in (0, 1):
+            files = self.files(kind)
+            if not files:
+                return None
+            try:
+                return self.con.sql(sql_of(self._source(files)), params=params).to_arrow_table()
+            except duckdb.IOException as exc:
+                # a compaction may have removed a member between listing and reading: list again
+                if attempt:
+                    raise DatasetError(
+                        f"cannot read the {kind} index of {self.layout.root}: {exc}"
+                    ) from exc
+            except duckdb.Error as exc:
+                raise ConfigError(f"query over the {kind} index failed: {exc}") from exc
+        return None
+
+    def select(
+        self,
+        kind: str,
+        where: str | None = None,
+        columns: Sequence[str] | None = None,
+        limit: int | None = None,
+        offset: int = 0,
+        order_by: str | Sequence[str] | None = None,
+        params: list | None = None,
+        raw_where: str | None = None,
+    ) -> pa.Table:
+        """Rows of the ``kind`` index matching ``where`` (user SQL, validated) as a Table."""
+        names = self.columns(kind)
+        cols = list(names) if columns is None else list(columns)
+        check_columns(cols, names)
+        if limit is not None and (int(limit) < 0 or int(offset) < 0):
+            raise ConfigError(f"limit and offset must be >= 0; got {limit}, {offset}")
+        cond = raw_where if raw_where is not None else where_sql(where, names)
+        tail = order_sql(order_by, names)
+        if limit is not None:
+            tail += f" LIMIT {int(limit)} OFFSET {int(offset)}"
+        elif offset:
+            tail += f" OFFSET {int(offset)}"
+        select = ", ".join(f'"{c}"' for c in cols)
+        table = self._run(
+            kind, lambda src: f"SELECT {select} FROM {src} WHERE {cond}{tail}", params
+        )
+        schema = pa.schema([_SCHEMAS[kind].field(c) for c in cols])
+        if table is None:
+            return schema.empty_table()
+        return table.cast(schema) if table.schema != schema else table
+
+    def count(self, kind: str, where: str | None = None) -> int:
+        cond = where_sql(where, self.columns(kind))
+        table = self._run(kind, lambda src: f"SELECT count(*) AS n FROM {src} WHERE {cond}")
+        return 0 if table is None else int(table.column(0)[0].as_py())
+
+    def sql(self, kind: str, sql_of, params=None) -> pa.Table | None:
+        """Trusted SQL built by ddg itself; ``sql_of(source)`` receives the scan expression."""
+        return self._run(kind, sql_of, params)
