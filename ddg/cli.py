@@ -17,6 +17,7 @@ from ddg._commands.objects import Objects
 from ddg._commands.propose import Propose
 from ddg._commands.scene import SceneCommand
 from ddg._commands.simulate import Simulate
+from ddg._commands.store import ExportDdg, ImportDdg, Query, Stats
 from ddg.errors import DdgError
 
 __all__ = ["main"]
@@ -28,6 +29,10 @@ Command = Union[  # noqa: UP007 (tyro reads the Annotated members of a typing.Un
     Annotated[Propose, tyro.conf.subcommand("propose")],
     Annotated[SceneCommand, tyro.conf.subcommand("scene")],
     Annotated[Simulate, tyro.conf.subcommand("simulate")],
+    Annotated[Stats, tyro.conf.subcommand("stats")],
+    Annotated[Query, tyro.conf.subcommand("query")],
+    Annotated[ImportDdg, tyro.conf.subcommand("import-ddg")],
+    Annotated[ExportDdg, tyro.conf.subcommand("export-ddg")],
 ]
 
 

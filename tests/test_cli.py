@@ -17,6 +17,12 @@ SUBCOMMANDS = [
     ["objects", "list"],
     ["scene"],
     ["simulate"],
+    ["propose"],
+    ["eval-gm"],
+    ["stats"],
+    ["query"],
+    ["import-ddg"],
+    ["export-ddg"],
 ]
 
 
@@ -130,3 +136,50 @@ def test_simulate_a_mesh_of_your_own_at_the_origin(tmp_path, capsys):
     argv = ["simulate", "--mesh", str(mesh), "--mass", "0.3", "--grasps", str(grasps)]
     rows = run_json(argv, capsys)
     assert [r["outcome"] for r in rows] == ["success"]
+
+
+@pytest.fixture(scope="module")
+def small_store(tmp_path_factory):
+    from ddg.data import DatasetWriter
+    from ddg.data._synthetic import synthetic_scene
+
+    root = tmp_path_factory.mktemp("store") / "s"
+    with DatasetWriter(root, orphan_age_s=0) as w:
+        for i in (0, 30, 60):
+            w.write_scene(**synthetic_scene(i))
+    return root
+
+
+def test_stats_prints_the_paper_table(small_store, capsys):
+    rows = run_json(["stats", str(small_store)], capsys)
+    assert sum(r["scenes"] for r in rows) == 3
+    assert main(["stats", str(small_store)]) == 0
+    assert "Top % succs" in capsys.readouterr().out
+
+
+def test_query_filters_and_pages(small_store, capsys):
+    everything = run_json(["query", str(small_store), "--limit", "1000"], capsys)
+    one_class = everything[0]["class"]
+    rows = run_json(["query", str(small_store), "--where", f"class = '{one_class}'"], capsys)
+    assert rows and all(r["class"] == one_class for r in rows)
+    page = run_json(["query", str(small_store), "--limit", "2", "--offset", "1"], capsys)
+    assert [r["grasp_id"] for r in page] == [r["grasp_id"] for r in everything[1:3]]
+
+
+def test_query_with_a_bad_filter_lists_the_valid_columns(small_store, capsys):
+    assert main(["query", str(small_store), "--where", "colour = 1; DROP TABLE x"]) == 2
+    err = capsys.readouterr().err
+    assert "valid columns" in err and "outcome" in err
+
+
+def test_export_then_import_keeps_the_grasps(small_store, tmp_path, capsys):
+    out = tmp_path / "ddg"
+    exported = run_json(["export-ddg", str(small_store), str(out)], capsys)
+    imported = run_json(["import-ddg", str(out), str(tmp_path / "back")], capsys)
+    assert imported["grasps"] == exported["grasps"] > 0
+    assert imported["scenes"] == 3
+
+
+def test_stats_of_a_missing_store_names_it(tmp_path, capsys):
+    assert main(["stats", str(tmp_path / "nothing")]) == 2
+    assert "nothing" in capsys.readouterr().err
