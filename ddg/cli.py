@@ -13,6 +13,7 @@ import tyro
 
 from ddg._commands.demo import Demo
 from ddg._commands.eval_gm import EvalGm
+from ddg._commands.generate import Generate
 from ddg._commands.objects import Objects
 from ddg._commands.propose import Propose
 from ddg._commands.scene import SceneCommand
@@ -25,6 +26,7 @@ __all__ = ["main"]
 Command = Union[  # noqa: UP007 (tyro reads the Annotated members of a typing.Union)
     Annotated[Demo, tyro.conf.subcommand("demo")],
     Annotated[EvalGm, tyro.conf.subcommand("eval-gm")],
+    Annotated[Generate, tyro.conf.subcommand("generate")],
     Annotated[Objects, tyro.conf.subcommand("objects")],
     Annotated[Propose, tyro.conf.subcommand("propose")],
     Annotated[SceneCommand, tyro.conf.subcommand("scene")],

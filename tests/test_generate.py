@@ -1,0 +1,89 @@
+"""Data generation: the paper's steps per scene, resumable, left-out scenes, local and Ray."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ddg.data import Dataset
+from ddg.data import _generate as gen
+from ddg.data._generate import GenerateConfig, generate, plan_scenes
+from ddg.errors import ConfigError
+from ddg.geometry import invert, transform_points
+from ddg.gm import GM1, learn_grasp_model
+from ddg.gm._synthetic import synthetic_can_demonstration
+
+
+@pytest.fixture(scope="module")
+def can_gm():
+    demo, _ = synthetic_can_demonstration(0)
+    return GM1([learn_grasp_model(demo)])
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory, can_gm):
+    root = tmp_path_factory.mktemp("gen") / "store"
+    gen._GM_CACHE["dlr2"] = can_gm  # in-process generation uses this GM
+    config = GenerateConfig(split="test", scenes=4, per_type=6, n_views=8)
+    summary = generate(root, config, progress=False)
+    return root, config, summary
+
+
+def test_plan_is_deterministic_and_cycles_the_split():
+    ids = plan_scenes("test", 50)
+    assert ids == plan_scenes("test", 50)
+    assert ids[0].endswith("-0") and ids[44].endswith("-1")
+
+
+def test_every_planned_scene_is_written_or_left_out(store):
+    root, config, s = store
+    assert s["planned"] == config.scenes
+    assert s["written"] + s["left_out"] == config.scenes
+    with Dataset.open(root) as ds:
+        assert ds.count_scenes() == s["written"]
+        scenes_with_grasps = set(ds.grasps(columns=["scene_id"]).column("scene_id").to_pylist())
+        assert len(scenes_with_grasps) == s["written"]
+
+
+def test_written_scenes_have_a_success_and_grasps_ranked(store):
+    root, _, s = store
+    if s["written"] == 0:
+        pytest.skip("the synthetic can model found no success on these scenes")
+    with Dataset.open(root) as ds:
+        g = ds.grasps(columns=["scene_id", "gm_rank", "outcome", "view_id"]).to_pylist()
+    by_scene = {}
+    for r in g:
+        by_scene.setdefault(r["scene_id"], []).append(r)
+    for rows in by_scene.values():
+        assert any(r["outcome"] == "success" for r in rows)
+        assert sorted(r["gm_rank"] for r in rows) == list(range(len(rows)))
+        # Grasps are paired with the further views, not the generating view I0.
+        assert all(r["view_id"] != 0 for r in rows)
+
+
+def test_camera_frame_trajectory_matches_its_view(store):
+    root, _, s = store
+    if s["written"] == 0:
+        pytest.skip("no scene written")
+    with Dataset.open(root) as ds:
+        gid = ds.grasps(where="outcome = 'success'", columns=["grasp_id"], limit=1)
+        a = ds.grasp_arrays(gid.column("grasp_id")[0].as_py())
+    p_cam = transform_points(invert(a["view"].T_world_cam), a["traj_world"][:, :3].astype(float))
+    np.testing.assert_allclose(p_cam, a["traj_cam"][:, :3], atol=1e-5)
+    assert a["recording"] is not None
+
+
+def test_rerun_resumes_without_duplicates(store):
+    root, config, s = store
+    again = generate(root, config, progress=False)
+    assert again["already_done"] == config.scenes and again["written"] == 0
+    with Dataset.open(root) as ds:
+        ids = ds.grasps(columns=["grasp_id"]).column("grasp_id").to_pylist()
+    assert len(ids) == len(set(ids))
+
+
+def test_bad_config_is_an_error():
+    with pytest.raises(ConfigError, match="split"):
+        GenerateConfig(split="holdout")
+    with pytest.raises(ConfigError, match="gm2"):
+        GenerateConfig(gm="gm2")
