@@ -183,3 +183,20 @@ def test_export_then_import_keeps_the_grasps(small_store, tmp_path, capsys):
 def test_stats_of_a_missing_store_names_it(tmp_path, capsys):
     assert main(["stats", str(tmp_path / "nothing")]) == 2
     assert "nothing" in capsys.readouterr().err
+
+
+def test_simulate_takes_another_hand(tmp_path, capsys):
+    from ddg.hands import load_hand
+
+    shadow = load_hand("shadow")
+    w = np.concatenate([[0.0, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0], shadow.open_config])
+    grasps = tmp_path / "shadow.npz"
+    np.savez(grasps, waypoints=np.stack([w, w])[None])
+    argv = ["simulate", "--scene", "can_000-3", "--hand", "shadow", "--grasps", str(grasps)]
+    rows = run_json(argv, capsys)
+    assert rows[0]["outcome"] == "failure" and rows[0]["cause"] == "no_contact"
+    # A grasp file for the built-in hand is refused for the Shadow hand (29 numbers).
+    dlr = tmp_path / "dlr.npz"
+    np.savez(dlr, waypoints=np.zeros((1, 2, 27)))
+    assert main(["simulate", "--scene", "can_000-3", "--hand", "shadow", "--grasps", str(dlr)]) == 2
+    assert "29" in capsys.readouterr().err

@@ -29,15 +29,12 @@ class Simulate:
         from ddg.sim import ObjectRecipe, simulate_from_file
 
         scene, obj = self.target.resolve()
-        if self.target.scene is not None:
-            target = scene
-        else:
-            from ddg.objects import convex_parts
-
-            target = ObjectRecipe.from_parts(
-                convex_parts(obj.mesh), position=scene.position, quat_wxyz=scene.quat_wxyz,
-                mass=scene.mass, friction=scene.friction, hand=self.hand,
-            )  # fmt: skip
+        # One recipe for library scenes and user meshes alike, so --hand always applies.
+        target = ObjectRecipe.from_parts(
+            obj.convex_parts(), fixture_parts=list(obj.fixture_parts),
+            position=scene.position, quat_wxyz=scene.quat_wxyz, mass=scene.mass,
+            friction=scene.friction, scale=scene.scale, hand=self.hand,
+        )  # fmt: skip
         results = simulate_from_file(
             target, self.grasps, workers=self.workers, progress=not self.json
         )
