@@ -1,0 +1,67 @@
+"""Evaluative models: EM1 (VGG-16 + FC add), EM2 (ResNet-50 + tiled add), EM3 (VGG-16 + 1-D conv).
+
+Input: an EM image (224, 224, 3) float32 from ``ddg.sensing.em_image`` and a grasp vector
+(280,) float32 — 10 camera-frame waypoints × [px, py, pz, qw, qx, qy, qz, 20 joints] flattened,
+then the 10-way grasp-type one-hot. Output: 2 logits [failure, success]; softmax gives the
+probability of success. ``preset="lite"`` keeps each structure at 1/8 width and 112 px.
+"""
+
+from ddg.em._checkpoint import (
+    CHECKPOINT_FORMAT,
+    CHECKPOINT_VERSION,
+    load_checkpoint,
+    save_checkpoint,
+    sidecar_path,
+)
+from ddg.em._config import ARCHS, GRASP_DIM, N_TYPES, N_WAYPOINTS, PRESETS, EMConfig, InputNorm
+from ddg.em._inputs import (
+    grasp_vector,
+    image_tensor,
+    split_grasp_vector,
+    to_camera_frame,
+    to_world_frame,
+)
+from ddg.em._models import EM1, EM2, EM3, EvaluativeModel, build_model
+from ddg.em._ranker import EMRanker, ViewFeatures
+from ddg.em._sampling import BALANCE_MODES, SamplingPolicy
+from ddg.em._sources import OUTCOMES, ArraySource, SampleTags, as_source
+from ddg.em._synthetic import synthetic_source
+from ddg.em._train import EpochRecord, TrainResult, fit_input_norm, train_em
+
+__all__ = [
+    "ARCHS",
+    "BALANCE_MODES",
+    "CHECKPOINT_FORMAT",
+    "CHECKPOINT_VERSION",
+    "EM1",
+    "EM2",
+    "EM3",
+    "GRASP_DIM",
+    "N_TYPES",
+    "N_WAYPOINTS",
+    "OUTCOMES",
+    "PRESETS",
+    "ArraySource",
+    "EMConfig",
+    "EMRanker",
+    "EpochRecord",
+    "EvaluativeModel",
+    "InputNorm",
+    "SampleTags",
+    "SamplingPolicy",
+    "TrainResult",
+    "ViewFeatures",
+    "as_source",
+    "build_model",
+    "fit_input_norm",
+    "grasp_vector",
+    "image_tensor",
+    "load_checkpoint",
+    "save_checkpoint",
+    "sidecar_path",
+    "split_grasp_vector",
+    "synthetic_source",
+    "to_camera_frame",
+    "to_world_frame",
+    "train_em",
+]

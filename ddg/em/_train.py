@@ -1,0 +1,259 @@
+"""train_em: cross-entropy, SGD with momentum, lr halved every 5 epochs, early stopping."""
+
+from __future__ import annotations
+
+import copy
+import logging
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch.utils.data import DataLoader, Subset
+from tqdm.auto import tqdm
+
+from ddg.em._config import EMConfig, InputNorm
+from ddg.em._models import EvaluativeModel, build_model
+from ddg.em._sampling import SamplingPolicy
+from ddg.em._sources import ArraySource, as_source
+from ddg.errors import ConfigError
+
+__all__ = ["EpochRecord", "TrainResult", "fit_input_norm", "train_em"]
+
+log = logging.getLogger("ddg.em")
+
+
+@dataclass(frozen=True)
+class EpochRecord:
+    """Metrics of one epoch (validation on the policy's validation rows)."""
+
+    epoch: int
+    lr: float
+    train_loss: float
+    train_accuracy: float
+    val_loss: float
+    val_accuracy: float
+    confusion: tuple[int, int, int, int]
+    """Validation (TP, FP, TN, FN) at threshold 0.5."""
+    n_train: int
+
+
+@dataclass
+class TrainResult:
+    """The trained model (best validation loss), its config with the fitted norm, the history."""
+
+    model: EvaluativeModel
+    config: EMConfig
+    history: list[EpochRecord] = field(default_factory=list)
+    best_epoch: int = -1
+    stopped_early: bool = False
+
+    def metrics(self) -> dict:
+        """JSON-ready summary for a checkpoint sidecar."""
+        b = self.history[self.best_epoch] if self.history else None
+        return {
+            "best_epoch": self.best_epoch,
+            "epochs_run": len(self.history),
+            "stopped_early": self.stopped_early,
+            "val_loss": None if b is None else b.val_loss,
+            "val_accuracy": None if b is None else b.val_accuracy,
+            "val_confusion_tp_fp_tn_fn": None if b is None else list(b.confusion),
+        }
+
+
+def _collate(batch):
+    img, g, y = zip(*[(b[0], b[1], b[2]) for b in batch], strict=True)
+    return (
+        torch.stack([torch.as_tensor(i, dtype=torch.float32) for i in img]),
+        torch.stack([torch.as_tensor(x, dtype=torch.float32) for x in g]),
+        torch.as_tensor(np.asarray([int(v) for v in y]), dtype=torch.int64),
+    )
+
+
+def fit_input_norm(source, rows: np.ndarray, max_samples: int = 4096, seed: int = 0) -> InputNorm:
+    """Per-channel image and per-feature grasp mean/std over ``rows`` of a source (at most
+    ``max_samples`` of them). Constant features get std 1 so they pass unchanged."""
+    rows = np.unique(rows)
+    if len(rows) > max_samples:
+        rows = np.random.default_rng(seed).choice(rows, max_samples, replace=False)
+    if isinstance(source, ArraySource):
+        imgs = source.images[np.unique(source.image_index[rows])]
+        grasps = source.grasps[rows]
+    else:
+        items = [source[int(i)] for i in rows]
+        imgs = torch.stack([torch.as_tensor(it[0], dtype=torch.float32) for it in items])
+        grasps = torch.stack([torch.as_tensor(it[1], dtype=torch.float32) for it in items])
+    imgs, grasps = imgs.double(), grasps.double()
+    gs = grasps.std(0, unbiased=False)
+    gs = torch.where(gs < 1e-6, torch.ones_like(gs), gs)
+    i_std = imgs.std(dim=(0, 2, 3), unbiased=False).clamp_min(1e-6)
+    return InputNorm(
+        tuple(imgs.mean(dim=(0, 2, 3)).tolist()),
+        tuple(i_std.tolist()),
+        tuple(grasps.mean(0).tolist()),
+        tuple(gs.tolist()),
+    )
+
+
+def _dist():
+    d = torch.distributed
+    if d.is_available() and d.is_initialized():
+        return d, d.get_rank(), d.get_world_size()
+    return None, 0, 1
+
+
+def _run(model, loader, opt, device, dist, bar=None) -> tuple[float, float, np.ndarray]:
+    """One pass; returns mean loss, accuracy, (TP, FP, TN, FN); trains when ``opt`` is given."""
+    sums = torch.zeros(6, dtype=torch.float64, device=device)
+    for img, g, y in loader:
+        img, g, y = img.to(device), g.to(device), y.to(device)
+        with torch.set_grad_enabled(opt is not None):
+            logits = model(img, g)
+            loss = F.cross_entropy(logits, y)
+        if opt is not None:
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+        pred = logits.argmax(1)
+        tp = ((pred == 1) & (y == 1)).sum()
+        fp = ((pred == 1) & (y == 0)).sum()
+        tn = ((pred == 0) & (y == 0)).sum()
+        fn = ((pred == 0) & (y == 1)).sum()
+        sums += torch.stack(
+            [loss.detach() * len(y), torch.tensor(len(y), device=device), tp, fp, tn, fn]
+        ).double()
+        if bar is not None:
+            bar.update(len(y))
+            bar.set_postfix(
+                loss=f"{sums[0] / sums[1]:.4f}", acc=f"{(sums[2] + sums[4]) / sums[1]:.3f}"
+            )
+    if dist is not None:
+        dist.all_reduce(sums)
+    n = max(float(sums[1]), 1.0)
+    return float(sums[0]) / n, float(sums[2] + sums[4]) / n, sums[2:].long().cpu().numpy()
+
+
+def train_em(
+    config: EMConfig,
+    train_source,
+    val_source,
+    epochs: int = 30,
+    batch_size: int = 64,
+    lr: float = 0.01,
+    momentum: float = 0.9,
+    lr_halve_every: int = 5,
+    patience: int = 5,
+    policy: SamplingPolicy | None = None,
+    seed: int = 0,
+    model: EvaluativeModel | None = None,
+    backbone_weights: str | os.PathLike | None = None,
+    fit_norm: bool = True,
+    device: str | torch.device = "cpu",
+    num_workers: int = 0,
+    progress: bool = True,
+) -> TrainResult:
+    """Train an EM with the paper's recipe and return the best-validation-loss model.
+
+    Args:
+        config: architecture; its ``norm`` is replaced by one fitted on the training rows
+            unless ``fit_norm`` is False.
+        train_source, val_source: ArraySource, or any indexable of ``(image (3, H, W) float32,
+            grasp (G,) float32, label int64[, meta dict with "outcome" and "gm"])``.
+        epochs: maximum epochs; ``patience`` epochs without a lower validation loss stop early.
+        lr, momentum, lr_halve_every: SGD from lr 0.01, halved every 5 epochs (the paper's
+            "GD optimiser"; momentum 0.9 is our choice, 0 gives plain gradient descent).
+        policy: class balancing and colliding-grasp handling (default: the paper's).
+        model: continue training this model instead of building one from ``config``.
+
+    Under an initialised ``torch.distributed`` process group the model is wrapped in
+    DistributedDataParallel and each rank takes every world_size-th row of an epoch.
+    """
+    if epochs < 1 or batch_size < 1 or lr <= 0 or lr_halve_every < 1 or patience < 1:
+        raise ConfigError(
+            f"epochs {epochs}, batch_size {batch_size}, lr {lr}, lr_halve_every {lr_halve_every} "
+            f"and patience {patience} must all be positive"
+        )
+    policy = policy or SamplingPolicy()
+    train_source, val_source = as_source(train_source), as_source(val_source)
+    rng = np.random.default_rng(seed)
+    val_rows = policy.val_indices(val_source.tags)
+    pool = policy.train_indices(train_source.tags, np.random.default_rng(seed))
+    if not len(pool) or not len(val_rows):
+        raise ConfigError(
+            f"the sampling policy leaves {len(pool)} training and {len(val_rows)} validation rows"
+        )
+    if fit_norm:
+        config = config.with_norm(fit_input_norm(train_source, pool, seed=seed))
+    if model is None:
+        model = build_model(config, backbone_weights, seed=seed)
+    else:
+        model.set_norm(config)
+    model.to(device)
+    torch.manual_seed(seed)
+    dist, rank, world = _dist()
+    net = model
+    if dist is not None:
+        net = torch.nn.parallel.DistributedDataParallel(model)
+    params = [p for p in model.parameters() if p.requires_grad]
+    opt = torch.optim.SGD(params, lr=lr, momentum=momentum)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=lr_halve_every, gamma=0.5)
+    val_loader = DataLoader(
+        Subset(val_source, val_rows[rank::world].tolist()),
+        batch_size,
+        collate_fn=_collate,
+        num_workers=num_workers,
+    )
+    result = TrainResult(model, config)
+    best, best_state, waited = math.inf, None, 0
+    for epoch in range(epochs):
+        rows = policy.train_indices(train_source.tags, rng)[rank::world]
+        loader = DataLoader(
+            Subset(train_source, rows.tolist()),
+            batch_size,
+            collate_fn=_collate,
+            num_workers=num_workers,
+        )
+        cur_lr = opt.param_groups[0]["lr"]
+        bar = tqdm(
+            total=len(rows),
+            desc=f"epoch {epoch + 1}/{epochs}",
+            disable=not progress or rank != 0,
+            leave=False,
+        )
+        net.train()
+        tl, ta, _ = _run(net, loader, opt, device, dist, bar)
+        bar.close()
+        net.eval()
+        vl, va, conf = _run(net, val_loader, None, device, dist)
+        sched.step()
+        rec = EpochRecord(
+            epoch, cur_lr, tl, ta, vl, va, tuple(int(c) for c in conf), len(rows) * world
+        )
+        result.history.append(rec)
+        if rank == 0:
+            log.info(
+                "epoch %d: lr %.4g train loss %.4f acc %.3f | val loss %.4f acc %.3f",
+                epoch + 1,
+                cur_lr,
+                tl,
+                ta,
+                vl,
+                va,
+            )
+        if vl < best:
+            best, best_state, waited, result.best_epoch = (
+                vl,
+                copy.deepcopy(model.state_dict()),
+                0,
+                epoch,
+            )
+        else:
+            waited += 1
+            if waited >= patience:
+                result.stopped_early = True
+                break
+    model.load_state_dict(best_state)
+    model.eval()
+    return result
