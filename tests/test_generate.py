@@ -87,3 +87,55 @@ def test_bad_config_is_an_error():
         GenerateConfig(split="holdout")
     with pytest.raises(ConfigError, match="gm2"):
         GenerateConfig(gm="gm2")
+
+
+def _committed_scenes(root) -> int:
+    d = root / "index" / "scenes"
+    return len(list(d.glob("*.parquet"))) if d.is_dir() else 0
+
+
+def test_kill_9_then_the_same_command_completes_the_set(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    root = tmp_path / "store"
+    cmd = [sys.executable, "-m", "ddg.cli", "generate", "--out", str(root), "--split", "test",
+           "--scenes", "3", "--per-type", "1", "--n-views", "6", "--json"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)  # fmt: skip
+    deadline = time.monotonic() + 240
+    while _committed_scenes(root) + len(list((root / "meta").glob("left_out/*"))) < 1:
+        assert proc.poll() is None, "generation ended before it could be killed"
+        assert time.monotonic() < deadline, "no scene committed in time"
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=400)
+    assert done.returncode == 0, done.stderr
+    import json
+
+    summary = json.loads(done.stdout)
+    assert summary["already_done"] >= 1
+    assert summary["already_done"] + summary["written"] + summary["left_out"] == 3
+    with Dataset.open(root) as ds:
+        g = ds.grasps(columns=["grasp_id", "scene_id"]).to_pylist()
+        n_scenes = ds.count_scenes()
+    ids = [r["grasp_id"] for r in g]
+    assert len(ids) == len(set(ids)), "a grasp was written twice"
+    per_scene = {}
+    for r in g:
+        per_scene[r["scene_id"]] = per_scene.get(r["scene_id"], 0) + 1
+    assert len(per_scene) == n_scenes
+    assert all(n == 10 for n in per_scene.values()), per_scene  # one per grasp type, none lost
+
+
+def test_ray_runs_the_same_scene_tasks(tmp_path):
+    pytest.importorskip("ray")
+    config = GenerateConfig(split="test", scenes=1, per_type=1, n_views=4)
+    summary = generate(tmp_path / "ray", config, ray_address="local", progress=False)
+    local = generate(tmp_path / "local", config, progress=False)
+    assert summary["grasps"] == local["grasps"] == 10
+    assert summary["outcomes"] == local["outcomes"]

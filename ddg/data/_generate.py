@@ -54,6 +54,8 @@ class GenerateConfig:
     """Voxel edge for the stored clouds of the kept views, m (0: no clouds)."""
     hand: str = "dlr2"
     """Hand."""
+    scene_ids: tuple[str, ...] = ()
+    """Generate exactly these library scene ids (OBJECT-SEED) instead of the split's plan."""
 
     def __post_init__(self) -> None:
         from ddg.objects import SPLITS
@@ -66,6 +68,10 @@ class GenerateConfig:
             raise ConfigError("scenes, per_type and n_views must each be >= 1")
         if self.cloud_voxel < 0:
             raise ConfigError(f"cloud_voxel must be >= 0 m; got {self.cloud_voxel}")
+        from ddg.scene import parse_scene_id
+
+        for sid in self.scene_ids:
+            parse_scene_id(sid)
 
 
 @dataclasses.dataclass(eq=False)
@@ -184,7 +190,7 @@ def generate(
     root = Path(root)
     writer = DatasetWriter(root, hand=config.hand, generation=dataclasses.asdict(config))
     left_dir = _left_out_dir(root)
-    planned = plan_scenes(config.split, config.scenes)
+    planned = list(config.scene_ids) or plan_scenes(config.split, config.scenes)
     done = {s for s in planned if writer.has_scene(s) or (left_dir / s).exists()}
     todo = [s for s in planned if s not in done]
     summary = {"planned": len(planned), "already_done": len(done), "written": 0,
