@@ -125,3 +125,32 @@ def test_em_curvature_channel_sees_the_convex_cylinder(mug_frame):
 def test_em_image_needs_intrinsics_for_a_bare_array():
     with pytest.raises(SensingError, match="Intrinsics"):
         em_image(np.zeros((480, 640), np.float32))
+
+
+def test_em_image_from_the_ddg_png_measures_a_sphere():
+    import trimesh
+
+    from ddg.sensing import (
+        DepthRenderer,
+        View,
+        crop_source_pixels,
+        ddg_depth_png,
+        em_image_from_ddg,
+        look_at,
+        table_mesh,
+    )
+
+    r = 0.05
+    ball = trimesh.creation.icosphere(subdivisions=5, radius=r)
+    ball.apply_translation([0, 0, r])
+    frame = DepthRenderer([(table_mesh(), 0), (ball, 1)]).render(
+        View(look_at(np.array([0.3, 0.0, 0.45]), np.array([0.0, 0.0, r]))), noise=False
+    )
+    img = em_image_from_ddg(ddg_depth_png(frame), frame.view.intrinsics)
+    rr, cc = crop_source_pixels(flip=True)
+    on_ball = (frame.labels[np.ix_(rr, cc)] == 1) & (img[..., 1] != 0)
+    assert on_ball.sum() > 1000
+    # A sphere seen from outside: H = 1/r, K = 1/r², encoded as tanh(H·0.02), tanh(K·0.02²).
+    assert np.median(img[..., 1][on_ball]) == pytest.approx(np.tanh(0.02 / r), abs=0.02)
+    assert np.median(img[..., 2][on_ball]) == pytest.approx(np.tanh((0.02 / r) ** 2), abs=0.02)
+    assert np.all(img[ddg_depth_png(frame) == 0] == 0)

@@ -261,3 +261,49 @@ def read_ddg_png(path: str | Path) -> np.ndarray:
     if arr.min(initial=0) < 0 or arr.max(initial=0) > 65535:
         raise SensingError(f"{path} has values outside 0..65535")
     return arr.astype(np.uint16)
+
+
+def ddg_grid_intrinsics(intrinsics: Intrinsics) -> Intrinsics:
+    """Pinhole intrinsics of a DDG PNG's 224×224 grid once it is flipped back (both axes).
+
+    The PNG samples the 460×460 crop every s = 460/224 px (nearest), so after undoing the flip
+    its pixel c sits at full-image column ≈ x0 + w − 1 − (223 − c)·s: a pinhole with f/s and a
+    shifted principal point (the floor of the nearest resize moves rays by < 1 source pixel).
+    """
+    _check_crop(intrinsics)
+    x, y, w, h = CROP_ROI
+    s = w / EM_SIZE
+    return replace(
+        intrinsics,
+        width=EM_SIZE,
+        height=EM_SIZE,
+        fx=intrinsics.fx / s,
+        fy=intrinsics.fy / (h / EM_SIZE),
+        cx=(intrinsics.cx - (x + w - 1 - (EM_SIZE - 1) * s)) / s,
+        cy=(intrinsics.cy - (y + h - 1 - (EM_SIZE - 1) * (h / EM_SIZE))) / (h / EM_SIZE),
+    )
+
+
+def em_image_from_ddg(png, intrinsics: Intrinsics, sigma: float = 1.5) -> np.ndarray:
+    """The EM input computed from a stored DDG depth PNG alone, (224, 224, 3) float32.
+
+    The original data set keeps only these PNGs per grasp (DESIGN.md §6), so the EM's input is
+    defined on them: channel 0 is the PNG's distance / 1.4 m, channels 1–2 are tanh(H·0.02 m)
+    and tanh(K·(0.02 m)²) from :func:`image_curvatures` on the PNG's own 224 grid (σ = 1.5 grid
+    px ≈ the 3 source px of :func:`em_image`), in the PNG's (flipped) orientation. A flip of
+    both axes is a rotation about the optical axis, so H and K keep their signs.
+    """
+    png = np.asarray(png)
+    if png.shape != (EM_SIZE, EM_SIZE) or png.dtype != np.uint16:
+        raise SensingError(
+            f"DDG depth PNG must be ({EM_SIZE}, {EM_SIZE}) uint16; got {png.shape} {png.dtype}"
+        )
+    grid = ddg_grid_intrinsics(intrinsics)
+    z = ddg_depth_from_png(png, intrinsics, kind="z")[::-1, ::-1]
+    H, K = image_curvatures(np.ascontiguousarray(z), grid, sigma=sigma)
+    out = np.empty((EM_SIZE, EM_SIZE, 3), dtype=np.float32)
+    out[..., 0] = png.astype(np.float32) / 65535.0
+    out[..., 1] = np.tanh(H[::-1, ::-1] * CURVATURE_SCALE)
+    out[..., 2] = np.tanh(K[::-1, ::-1] * CURVATURE_SCALE**2)
+    out[png == 0] = 0.0
+    return out

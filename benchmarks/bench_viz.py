@@ -1,0 +1,109 @@
+"""Server-side speed of the viser app (issue targets in brackets).
+
+scene open → all layers sent (≤ 1 s), re-rank of a scene's candidates (≤ 0.5 s), replay
+updates per second (≥ 20), a Browse filter on the 2.4M-row benchmark store (≤ 0.2 s).
+
+    .venv/bin/python benchmarks/bench_viz.py [--store out/bench_store]
+"""
+
+from __future__ import annotations
+
+import argparse
+import socket
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ddg_viz import App
+from ddg_viz._demo_store import build_demo_store
+from ddg_viz._scorers import Scorer
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _em() -> Scorer:
+    def score(bundle, cands):
+        d = np.linalg.norm(cands.waypoints[:, -1, :3] - cands.waypoints[:, -1, :3].mean(0), axis=1)
+        return 1.0 / (1.0 + np.exp(20.0 * (d - 0.05)))
+
+    return Scorer("bench EM", score)
+
+
+def bench_scene(n_scenes: int = 4) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp) / "store"
+        ids = build_demo_store(root, n_scenes=n_scenes, n_grasps=40, n_views=3)
+        app = App(root, None, "browse", port=_port(), scorers=[_em()])
+        try:
+            s = app.session_for_test()
+            opens, ranks, ups = [], [], []
+            for sid in ids:
+                app.bundles = type(app.bundles)()  # cold: arrays, mesh and cloud read again
+                t = time.perf_counter()
+                s.open_scene(sid)
+                app.server.flush()
+                opens.append(time.perf_counter() - t)
+                for name in ("bench EM", "GM likelihood"):
+                    t = time.perf_counter()
+                    s.rerank(name)
+                    app.server.flush()
+                    ranks.append(time.perf_counter() - t)
+                i = next(k for k, o in enumerate(s.candidates.outcome) if o != "collided")
+                s.select_candidate(i)
+                r = s.panels["replay"]
+                n = 100
+                t = time.perf_counter()
+                for k in range(n):
+                    r.show_frame(k % r.recording.n_frames)
+                app.server.flush()
+                ups.append(n / (time.perf_counter() - t))
+            return {
+                "scene_open_s": max(opens),
+                "scene_open_median_s": statistics.median(opens),
+                "rerank_s": max(ranks),
+                "replay_updates_per_s": min(ups),
+            }
+        finally:
+            app.stop()
+
+
+def bench_browse(store: Path) -> dict:
+    app = App(store, None, "browse", port=_port())
+    try:
+        br = app.session_for_test().panels["browse"]
+        times = {}
+        for label, f in (
+            ("none", {}),
+            ("class+outcome", {"class": "mug", "outcome": "failure"}),
+            ("cause+type", {"cause": "dropped_in_lift", "grasp_type_name": "pinch"}),
+            ("object contains", {"object_id": "bottle_01"}),
+            ("page 40", {"split": "train"}),
+        ):
+            br.filters = f
+            br.page = 40 if label == "page 40" else 0
+            times[label] = min(br.refresh() for _ in range(3))
+        return {"browse_filter_s": max(times.values()), "per_filter_s": times}
+    finally:
+        app.stop()
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--store", default="out/bench_store", help="the 2.4M-row benchmark store")
+    a = p.parse_args()
+    out = bench_scene()
+    if Path(a.store).is_dir():
+        out.update(bench_browse(Path(a.store)))
+    for k, v in out.items():
+        print(f"{k:24s} {v if isinstance(v, dict) else round(v, 4)}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,224 @@
+"""``ddg-viz``: the viser app over a ddg store (start-up, shared read-only state, sessions).
+
+Shared here: the open store, the scene cache, the scorers and GM1 — data, never a selection.
+Each browser client gets its own :class:`~ddg_viz._session.Session`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ipaddress
+import logging
+import threading
+import time
+from pathlib import Path
+
+from ddg.errors import ConfigError, DdgError
+from ddg_viz import _defaults as D
+from ddg_viz._layout import Layout, available, load_layout
+from ddg_viz._scene_data import BundleCache
+from ddg_viz._scorers import (
+    GM_LIKELIHOOD,
+    Scorer,
+    find_checkpoints,
+    gm_likelihood,
+    load_checkpoint_scorer,
+    stored_em,
+)
+from ddg_viz._session import ServerApi, Session
+
+log = logging.getLogger("ddg_viz")
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+class App:
+    """The store, scorers and per-client sessions of one ``ddg-viz`` server."""
+
+    def __init__(
+        self,
+        data: str | Path | None = D.DEMO_DATA,
+        em: str | Path | None = D.EM_CHECKPOINTS,
+        layout: str | Layout | None = D.DEFAULT_LAYOUT,
+        host: str = D.HOST,
+        port: int = D.PORT,
+        scorers: list[Scorer] | None = None,
+        serve: bool = True,
+    ) -> None:
+        self.errors: list[tuple[str, str]] = []
+        self.layout = self._layout(layout)
+        self.dataset, self.data_error = self._open(data)
+        self.hand_name = (
+            self.dataset.info.get("hand", {}).get("name", D.HAND) if self.dataset else D.HAND
+        )
+        self.bundles = BundleCache()
+        self._scorers: dict[str, Scorer] = {GM_LIKELIHOOD: gm_likelihood()}
+        self._add_stored_em()
+        for path in find_checkpoints(Path(em) if em else None):
+            try:
+                sc = load_checkpoint_scorer(path, self.hand_name)
+                self._scorers[sc.name] = sc
+            except DdgError as exc:
+                self._error("EM checkpoint", str(exc))
+        if em and not find_checkpoints(Path(em)):
+            log.info("no EM checkpoint at %s: ranking by GM likelihood only", em)
+        for sc in scorers or []:
+            self._scorers[sc.name] = sc
+        self._gm = None
+        self._gm_lock = threading.Lock()
+        self.sessions: dict[int, Session] = {}
+        self.server = None
+        if serve:
+            self._serve(host, port)
+
+    # -- start-up ----------------------------------------------------------------------------
+
+    def _error(self, title: str, body: str) -> None:
+        self.errors.append((title, body))
+        log.error("%s: %s", title, body)
+
+    def _layout(self, layout) -> Layout:
+        if isinstance(layout, Layout):
+            return layout
+        try:
+            return load_layout(layout)
+        except ConfigError as exc:
+            self._error("Layout", str(exc))
+            return Layout()
+
+    def _open(self, data):
+        from ddg.data import Dataset
+
+        if data is None:
+            return None, "no data directory given (--data DIR)"
+        try:
+            ds = Dataset.open(data)
+            ds.count_scenes()  # reads the index now, so a broken store fails here
+            return ds, None
+        except DdgError as exc:
+            msg = f"cannot open the store at {data}: {exc}"
+        except Exception as exc:  # noqa: BLE001 - any broken store must still leave a running app
+            msg = f"cannot open the store at {data}: {type(exc).__name__}: {exc}"
+        self._error("Data", msg)
+        return None, msg
+
+    def _add_stored_em(self) -> None:
+        if self.dataset is None:
+            return
+        t = self.dataset.query.sql(
+            "grasps", lambda src: f"SELECT count(em1) a, count(em2) b, count(em3) c FROM {src}"
+        )
+        if t is None:
+            return
+        for col, n in zip(("EM1", "EM2", "EM3"), t.to_pylist()[0].values(), strict=True):
+            if n:
+                sc = stored_em(col)
+                self._scorers[sc.name] = sc
+
+    def _serve(self, host: str, port: int) -> None:
+        import viser
+
+        if not is_loopback(host):
+            log.warning("binding %s: the viewer is reachable from other machines", host)
+            print(f"WARNING: ddg-viz binds {host}, not loopback; anyone on the network can open it")
+        self.server = viser.ViserServer(host=host, port=port, label="ddg-viz")
+        self.server.scene.set_up_direction("+z")
+        self.server.initial_camera.position = self.layout.camera_position
+        self.server.initial_camera.look_at = self.layout.camera_look_at
+        self.server.on_client_connect(self._connect)
+        self.server.on_client_disconnect(self._disconnect)
+
+    def _connect(self, client) -> None:
+        session = Session(self, client, self.layout, client.client_id)
+        self.sessions[client.client_id] = session
+        for title, body in self.errors:
+            session.notify(title, body, error=True)
+        if self.dataset is None and not self.errors:
+            session.notify("Data", self.data_error or "no data", error=True)
+
+    def _disconnect(self, client) -> None:
+        s = self.sessions.pop(client.client_id, None)
+        if s is not None:
+            s.close()
+
+    # -- what sessions use -------------------------------------------------------------------
+
+    def require_dataset(self):
+        if self.dataset is None:
+            raise DdgError(self.data_error or "no data loaded")
+        return self.dataset
+
+    def scorer_names(self) -> list[str]:
+        return list(self._scorers)
+
+    def scorer(self, name: str) -> Scorer:
+        if name not in self._scorers:
+            raise DdgError(f"unknown ranker {name!r}; known: {', '.join(self._scorers)}")
+        return self._scorers[name]
+
+    def is_em(self, name: str) -> bool:
+        return name in self._scorers and self._scorers[name].is_em
+
+    def filter_values(self) -> dict[str, list[str]]:
+        """Distinct split / class / GM values of the scenes index, for the Browse dropdowns."""
+        if self.dataset is None:
+            return {}
+        out = {}
+        for col in ("split", "class", "gm"):
+            t = self.dataset.query.sql(
+                "scenes", lambda src, c=col: f'SELECT DISTINCT "{c}" v FROM {src} ORDER BY v'
+            )
+            out[col] = [v for v in (t.column("v").to_pylist() if t is not None else []) if v]
+        return out
+
+    def gm1(self):
+        """GM1 learned from the shipped demonstrations (once per process)."""
+        with self._gm_lock:
+            if self._gm is None:
+                from ddg.gm._pretrained import default_gm1
+
+                self._gm = default_gm1(self.hand_name)
+            return self._gm
+
+    def session_for_test(self) -> Session:
+        """A session drawing into the whole server (no browser): server-side tests, benchmarks."""
+        api = ServerApi(self.server)
+        s = Session(self, api, self.layout, client_id=-1 - len(self.sessions))
+        self.sessions[s.client_id] = s
+        return s
+
+    def stop(self) -> None:
+        for s in list(self.sessions.values()):
+            s.close()
+        if self.server is not None:
+            self.server.stop()
+        if self.dataset is not None:
+            self.dataset.close()
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(prog="ddg-viz", description="Browse and inspect a ddg store.")
+    p.add_argument("--data", default=str(D.DEMO_DATA), help="store directory (default: demo)")
+    p.add_argument("--em", default=str(D.EM_CHECKPOINTS), help="EM checkpoint file or directory")
+    p.add_argument("--layout", default=D.DEFAULT_LAYOUT, help=f"one of {', '.join(available())}")
+    p.add_argument("--host", default=D.HOST, help="bind address (default loopback)")
+    p.add_argument("--port", type=int, default=D.PORT)
+    a = p.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    app = App(a.data, a.em, a.layout, a.host, a.port)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        app.stop()
+
+
+if __name__ == "__main__":
+    main()
