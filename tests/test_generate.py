@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from ddg.data import Dataset
-from ddg.data import _generate as gen
 from ddg.data._generate import GenerateConfig, generate, plan_scenes
 from ddg.errors import ConfigError
 from ddg.geometry import invert, transform_points
@@ -23,9 +22,8 @@ def can_gm():
 @pytest.fixture(scope="module")
 def store(tmp_path_factory, can_gm):
     root = tmp_path_factory.mktemp("gen") / "store"
-    gen._GM_CACHE["dlr2"] = can_gm  # in-process generation uses this GM
     config = GenerateConfig(split="test", scenes=4, per_type=6, n_views=8)
-    summary = generate(root, config, progress=False)
+    summary = generate(root, config, progress=False, gm=can_gm)
     return root, config, summary
 
 
@@ -73,9 +71,9 @@ def test_camera_frame_trajectory_matches_its_view(store):
     assert a["recording"] is not None
 
 
-def test_rerun_resumes_without_duplicates(store):
+def test_rerun_resumes_without_duplicates(store, can_gm):
     root, config, s = store
-    again = generate(root, config, progress=False)
+    again = generate(root, config, progress=False, gm=can_gm)
     assert again["already_done"] == config.scenes and again["written"] == 0
     with Dataset.open(root) as ds:
         ids = ds.grasps(columns=["grasp_id"]).column("grasp_id").to_pylist()
@@ -139,3 +137,18 @@ def test_ray_runs_the_same_scene_tasks(tmp_path):
     local = generate(tmp_path / "local", config, progress=False)
     assert summary["grasps"] == local["grasps"] == 10
     assert summary["outcomes"] == local["outcomes"]
+
+
+def test_a_view_too_sparse_for_the_gm_leaves_the_scene_out(tmp_path):
+    from ddg.errors import SensingError
+
+    class SparseGM:
+        def propose(self, *args, **kwargs):
+            raise SensingError("cloud of 405 points gave 37 valid surface features")
+
+    config = GenerateConfig(split="test", scenes=2, per_type=1, n_views=3)
+    s = generate(tmp_path / "s", config, progress=False, gm=SparseGM())
+    assert s["left_out"] == 2 and s["written"] == 0
+    assert sorted(p.name for p in (tmp_path / "s" / "meta" / "left_out").iterdir()) == sorted(
+        plan_scenes("test", 2)
+    )

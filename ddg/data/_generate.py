@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ddg.errors import ConfigError, known
+from ddg.errors import ConfigError, SensingError, known
 
 __all__ = ["GenerateConfig", "SceneData", "generate", "generate_scene", "plan_scenes"]
 
@@ -128,7 +128,10 @@ def generate_scene(scene_id: str, config: GenerateConfig, gm=None) -> SceneData:
         return SceneData(scene, views, [], [], np.zeros((0, 10, 0)), None, None)
     i0 = views[0]
     rng = np.random.default_rng([config.seed, scene.seed])
-    props = gm.propose(i0.cloud.points, i0.view.position, rng, per_type=config.per_type)
+    try:
+        props = gm.propose(i0.cloud.points, i0.view.position, rng, per_type=config.per_type)
+    except SensingError:  # I0 too sparse for the GM: no proposals, the scene is left out
+        return SceneData(scene, views, [], [], np.zeros((0, 10, 0)), None, None)
     order = props.best(len(props))
     further = [v.view_id for v in views[1:]] or [0]
     paired = rng.choice(further, size=len(order), replace=True)
@@ -180,11 +183,15 @@ def generate(
     workers: int = 1,
     ray_address: str | None = None,
     progress: bool = True,
+    gm=None,
 ) -> dict:
     """Generate (or complete) the planned scenes of ``config`` into the store at ``root``.
 
+    ``gm`` replaces the shipped GM (in this process only, so not with workers or Ray).
     Returns a summary: planned, already done, written, left out (no success), grasps, outcomes.
     """
+    if gm is not None and (workers > 1 or ray_address is not None):
+        raise ConfigError("a custom gm runs in this process only: use workers=1 and no Ray")
     from ddg.data._writer import DatasetWriter
 
     root = Path(root)
@@ -202,9 +209,11 @@ def generate(
         bar = tqdm(total=len(todo), unit="scene", desc=f"generate {config.split}")
     t0 = time.perf_counter()
     try:
-        for scene_id, data in _results(todo, config, workers, ray_address):
+        for scene_id, data in _results(todo, config, workers, ray_address, gm):
             if data.n_success == 0:
-                _mark_left_out(root, scene_id, "no successful grasp" if data.grasps else "no I0")
+                _mark_left_out(
+                    root, scene_id, "no successful grasp" if data.grasps else "no proposals"
+                )
                 summary["left_out"] += 1
             else:
                 writer.write_scene(data.scene, data.views, data.depth, data.grasps,
@@ -227,7 +236,7 @@ def generate(
     return summary
 
 
-def _results(todo, config, workers, ray_address):
+def _results(todo, config, workers, ray_address, gm=None):
     """(scene_id, SceneData) as they finish: in this process, a spawn pool, or Ray tasks."""
     if ray_address is not None:
         from ddg.data._ray import ray_results
@@ -235,7 +244,7 @@ def _results(todo, config, workers, ray_address):
         yield from ray_results(todo, config, ray_address)
     elif workers <= 1:
         for s in todo:
-            yield s, generate_scene(s, config)
+            yield s, generate_scene(s, config, gm)
     else:
         import multiprocessing as mp
 

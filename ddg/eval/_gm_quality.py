@@ -19,7 +19,7 @@ import dataclasses
 
 import numpy as np
 
-from ddg.errors import ConfigError
+from ddg.errors import ConfigError, SensingError
 from ddg.geometry import matrix_to_quat
 
 __all__ = [
@@ -144,7 +144,11 @@ def gm_quality(config: GMQualityConfig | None = None, gm=None, progress: bool = 
             rows.append({"scene": sid, "skipped": "no view with 250 object points"})
             continue
         v = cap.views[0]
-        props = gm.propose(v.cloud.points, v.view.position, [config.seed, i], config.per_type)
+        try:
+            props = gm.propose(v.cloud.points, v.view.position, [config.seed, i], config.per_type)
+        except SensingError as e:  # too sparse a view for GM1: the scene has no proposals
+            rows.append({"scene": sid, "skipped": str(e)})
+            continue
         order = props.best(len(props))
         base = random_baseline(gm, v.cloud.points, v.view.position, props.model_index[order],
                                [config.seed, i, 1], config.palm_gap)  # fmt: skip
@@ -179,6 +183,7 @@ def gm_quality(config: GMQualityConfig | None = None, gm=None, progress: bool = 
 
     summary = {
         "scenes": len(spans),
+        "skipped": [r for r in rows if "skipped" in r],
         "gm_top": rate(gm_top),
         "baseline_top": rate(b_top),
         "top_p_value": p_value(gm_top, b_top),
