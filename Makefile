@@ -1,4 +1,5 @@
-# Two commands on a fresh machine: `make demo` (the main job) and `make test` (the tests).
+# Two commands on a fresh machine: `make demo` (the viewer on the bundled demo data) and
+# `make test` (lint and the tests).
 # Each sets up what it needs first: Debian packages, .venv, the project and its extras.
 SHELL := /bin/bash
 VENV ?= .venv
@@ -21,7 +22,7 @@ $(STAMP): pyproject.toml scripts/setup-system.sh
 setup: $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/ddg demo
+	$(VENV)/bin/ddg-viz
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
