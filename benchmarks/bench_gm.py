@@ -1,8 +1,8 @@
 """GM1 timings on one core: query-density build per grasp model, and a full 10 × 10 proposal.
 
-Run: ``.venv/bin/python benchmarks/bench_gm.py``. Until the real demonstrations exist, the ten
-grasp models are copies of the synthetic can demonstration's model with ten grasp types. Each
-figure is printed with its goal and a ratio against a baseline measured in the same run.
+Run: ``.venv/bin/python benchmarks/bench_gm.py``. The grasp models are the shipped GM1 (one per
+demonstration); the cloud is view I0 of a test-split mug scene. Each figure is printed with its
+goal and a ratio against a baseline measured in the same run.
 """
 
 from __future__ import annotations
@@ -12,14 +12,16 @@ import os
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
-import dataclasses  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from ddg.gm import GM1, learn_grasp_model, object_model, transfer  # noqa: E402
-from ddg.gm._synthetic import synthetic_can_demonstration  # noqa: E402
+from ddg.capture import capture_scene  # noqa: E402
+from ddg.gm import object_model, transfer  # noqa: E402
+from ddg.gm._pretrained import default_gm1  # noqa: E402
 from ddg.hands import fk  # noqa: E402
+from ddg.objects import make_object  # noqa: E402
+from ddg.scene import sample_scene  # noqa: E402
 
 
 def _best_of(fn, n: int) -> float:
@@ -33,18 +35,22 @@ def _best_of(fn, n: int) -> float:
 
 
 def main() -> None:
-    demo, cap = synthetic_can_demonstration(0)
-    model = learn_grasp_model(demo)
-    models = [dataclasses.replace(model, name=f"copy{t}", grasp_type=t) for t in range(10)]
-    gm1 = GM1(models)
-    view = cap.views[len(demo.viewpoints)]
+    gm1 = default_gm1()
+    obj = make_object("mug_021")
+    view = capture_scene(sample_scene(obj, 0), obj).views[0]
     pts, vp = view.cloud.points, view.view.position
     om = object_model(pts, vp)
-    print(f"cloud {len(pts)} points, {len(om)} features; {len(model.contacts)} contact models")
+    n_contacts = [len(m.contacts) for m in gm1.models]
+    print(f"cloud {len(pts)} points, {len(om)} features; contact models per grasp model "
+          f"{n_contacts}")  # fmt: skip
+    model = max(gm1.models, key=lambda m: len(m.contacts))  # the slowest to transfer
 
     t_build = _best_of(lambda: [transfer(c, om, i) for i, c in enumerate(model.contacts)], 10)
+    t_all = _best_of(lambda: [transfer(c, om, 0) for m in gm1.models for c in m.contacts], 3)
     print(
-        f"query densities, one grasp model: {t_build * 1e3:.1f} ms (goal <= 50 ms; paper < 0.5 s)"
+        f"query densities, largest grasp model ({len(model.contacts)} links): "
+        f"{t_build * 1e3:.1f} ms; mean over the 10 models {t_all * 1e2:.1f} ms "
+        "(goal <= 50 ms; paper < 0.5 s)"
     )
 
     qd = transfer(model.contacts[0], om, 0)

@@ -223,3 +223,17 @@ def test_simulate_from_file_and_workers_match_in_process(tmp_path, grasp):
         r.to_dict() | {"wall_time": 0} for r in local
     ]
     json.dumps([r.to_dict() for r in pooled])
+
+
+def test_workers_can_build_convex_parts_with_a_cold_cache(tmp_path, monkeypatch):
+    """Worker processes may start CoACD's guarded child process (a daemonic Pool could not)."""
+    from ddg.scene import scene_from_id
+    from ddg.sim import TrialJob, simulate_many
+
+    monkeypatch.setenv("DDG_CACHE", str(tmp_path / "cold"))
+    scene = scene_from_id("can_001-0")
+    far = np.concatenate([[0.0, 0.0, 0.6, 1.0, 0.0, 0.0, 0.0], load_hand("dlr2").open_config])
+    jobs = [TrialJob(scene, np.stack([far, far])) for _ in range(2)]
+    results = simulate_many(jobs, workers=2, progress=False)
+    assert [r.cause for r in results] == ["no_contact", "no_contact"]
+    assert any((tmp_path / "cold").rglob("*.npz")), "the workers filled the cold cache"

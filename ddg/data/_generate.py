@@ -247,6 +247,10 @@ def _results(todo, config, workers, ray_address, gm=None):
             yield s, generate_scene(s, config, gm)
     else:
         import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        with mp.get_context("spawn").Pool(workers) as pool:
-            yield from pool.imap_unordered(_worker, [(s, config) for s in todo])
+        # Not a Pool: its daemonic workers may not start CoACD's guarded child process.
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
+            futures = [ex.submit(_worker, (s, config)) for s in todo]
+            for f in as_completed(futures):
+                yield f.result()

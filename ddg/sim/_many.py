@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -108,9 +109,11 @@ def simulate_many(
                 tick(_run((job, config)))
         else:
             size = chunksize or max(1, len(jobs) // (4 * workers))
+            # Executor workers are not daemonic, so they may start the guarded CoACD child
+            # process that a cold convex-part cache needs (a Pool worker may not).
             ctx = mp.get_context("spawn")
-            with ctx.Pool(workers) as pool:
-                for r in pool.imap(_run, [(j, config) for j in jobs], chunksize=size):
+            with ProcessPoolExecutor(workers, mp_context=ctx) as ex:
+                for r in ex.map(_run, [(j, config) for j in jobs], chunksize=size):
                     tick(r)
     finally:
         if bar is not None:
