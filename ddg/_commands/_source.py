@@ -28,7 +28,8 @@ class ObjectSource:
 
     def load(self) -> tuple[ObjectModel, SceneConfig]:
         """The object and the scene configuration that goes with it."""
-        from ddg.objects import ObjectModel, load_user_mesh, make_object
+        from ddg._commands._target import user_object
+        from ddg.objects import make_object
         from ddg.scene import SceneConfig
 
         if (self.object is None) == (self.mesh is None):
@@ -37,13 +38,5 @@ class ObjectSource:
             return make_object(self.object), SceneConfig()
         if not self.mass > 0:
             raise ConfigError(f"--mass must be > 0 kg; got {self.mass}")
-        mesh = load_user_mesh(self.mesh, scale=self.scale)
-        obj = ObjectModel(
-            object_id=f"user_{Path(self.mesh).stem}",
-            cls="user",
-            split="user",
-            mesh=mesh,
-            fixture=None,
-            fixture_parts=(),
-        )
+        obj = user_object(self.mesh, self.scale)
         return obj, SceneConfig(mass_range=(self.mass, self.mass))

@@ -17,6 +17,18 @@ if TYPE_CHECKING:
     from ddg.scene import Scene
 
 
+def user_object(mesh: Path, scale: float) -> ObjectModel:
+    """A user's mesh file as an object of class ``user`` (unit-checked by ``load_user_mesh``)."""
+    from ddg.objects import ObjectModel, load_user_mesh
+
+    return ObjectModel(
+        object_id=f"user_{Path(mesh).stem}",
+        cls="user",
+        split="user",
+        mesh=load_user_mesh(mesh, scale=scale),
+    )
+
+
 @dataclasses.dataclass
 class SceneTarget:
     """Pick exactly one of ``--scene`` or ``--mesh``."""
@@ -34,7 +46,7 @@ class SceneTarget:
 
     def resolve(self) -> tuple[Scene, ObjectModel]:
         """(scene, object) of the chosen target."""
-        from ddg.objects import ObjectModel, load_user_mesh, make_object
+        from ddg.objects import make_object
         from ddg.scene import Scene, parse_scene_id, scene_from_id
 
         if (self.scene is None) == (self.mesh is None):
@@ -46,10 +58,7 @@ class SceneTarget:
             raise ConfigError(f"--mass must be > 0 kg; got {self.mass}")
         if not self.friction > 0:
             raise ConfigError(f"--friction must be > 0; got {self.friction}")
-        mesh = load_user_mesh(self.mesh, self.scale)
-        obj = ObjectModel(
-            object_id=f"user_{Path(self.mesh).stem}", cls="user", split="user", mesh=mesh
-        )
+        obj = user_object(self.mesh, self.scale)
         scene = Scene(
             scene_id=f"{obj.object_id}-0",
             object_id=obj.object_id,
