@@ -1,0 +1,70 @@
+"""``ddg train-em``: train an evaluative model on a store with the paper's recipe."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Literal
+
+from ddg._commands._output import emit_json
+
+
+@dataclasses.dataclass
+class TrainEm:
+    """Train EM1/EM2/EM3 on a store (SGD from lr 0.01 halved every 5 epochs, early stopping)."""
+
+    data: Path
+    """Store with the training grasps."""
+    out: Path
+    """Checkpoint to write (.safetensors + JSON sidecar)."""
+    arch: Literal["em1", "em2", "em3"] = "em1"
+    """Architecture (paper section "The Generative Evaluative Architecture")."""
+    preset: Literal["paper", "lite"] = "lite"
+    """paper: as published (VGG-16 / ResNet-50 at 224 px); lite: 1/8 width at 112 px, CPU-sized."""
+    train_where: str = "split = 'train'"
+    """SQL filter of the training grasps."""
+    val_data: Path | None = None
+    """Store with the validation grasps (default: --data)."""
+    val_where: str = "split = 'val'"
+    """SQL filter of the validation grasps."""
+    epochs: int = 30
+    """Most epochs (early stopping on the validation loss usually ends sooner)."""
+    batch_size: int = 64
+    """Batch size."""
+    lr: float = 0.01
+    """Starting learning rate (paper: 0.01, halved every 5 epochs)."""
+    backbone_weights: Path | None = None
+    """A local torchvision ImageNet weights file for the backbone (else random initialisation)."""
+    hand: str = "dlr2"
+    """Hand of the grasps."""
+    seed: int = 0
+    """Seed of initialisation and sampling."""
+    json: bool = False
+    """Print the metrics as JSON."""
+
+    def run(self) -> int:
+        from ddg.em import EMConfig, save_checkpoint, train_em
+        from ddg.em._store_source import index_hash, store_source
+        from ddg.hands import load_hand
+
+        val_root = self.val_data or self.data
+        train = store_source(self.data, self.train_where)
+        val = store_source(val_root, self.val_where)
+        config = EMConfig.for_hand(load_hand(self.hand), arch=self.arch, preset=self.preset)
+        result = train_em(config, train, val, epochs=self.epochs, batch_size=self.batch_size,
+                          lr=self.lr, seed=self.seed, backbone_weights=self.backbone_weights,
+                          progress=not self.json)  # fmt: skip
+        meta = {
+            "index_hash": index_hash(self.data, self.train_where),
+            "train": {"data": str(self.data), "where": self.train_where, "rows": len(train)},
+            "val": {"data": str(val_root), "where": self.val_where, "rows": len(val)},
+            "metrics": result.metrics(),
+            "backbone_weights": str(self.backbone_weights) if self.backbone_weights else None,
+        }
+        path = save_checkpoint(self.out, result.model, result.config, meta)
+        if self.json:
+            emit_json({"checkpoint": str(path), **meta})
+        else:
+            m = result.metrics()
+            print(f"wrote {path}; best epoch {result.best_epoch}: {m}")
+        return 0

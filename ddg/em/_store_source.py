@@ -1,0 +1,71 @@
+"""Training samples from a ddg store: one EM image per stored view, one grasp vector per grasp.
+
+Each grasp is paired with one of its scene's views (data collection step 6); its sample is that
+view's EM image and its trajectory in that view's camera frame (step 7), exactly as stored. The
+image is computed from the stored DDG depth PNG (``ddg.sensing.em_image_from_ddg``), the form
+the original data set also keeps, so a store imported from the original layout trains the same
+way. Images are made once per view and shared by every grasp paired with it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+
+import numpy as np
+
+from ddg.em._inputs import grasp_vector
+from ddg.em._sources import ArraySource
+from ddg.errors import DatasetError
+
+__all__ = ["index_hash", "store_source"]
+
+
+def store_source(root: str | os.PathLike, where: str | None = None) -> ArraySource:
+    """An :class:`ArraySource` of the grasps of the store at ``root`` matching ``where`` (SQL).
+
+    Labels: success → 1; failure and collided (with the table) → 0. Tags keep the outcome and
+    the generative model (lower-case, e.g. ``gm1``) for the paper's balancing policy.
+    """
+    from ddg.data import Dataset
+    from ddg.sensing import em_image_from_ddg
+
+    with Dataset.open(root) as ds:
+        cols = ["grasp_id", "scene_id", "view_id", "grasp_type", "outcome", "gm"]
+        rows = ds.grasps(where=where, columns=cols, order_by="grasp_id").to_pydict()
+        if not rows["grasp_id"]:
+            raise DatasetError(f"{root}: no grasps match {where!r}; nothing to train on")
+        images, image_index, traj, types = [], [], [], []
+        order = np.argsort(np.asarray(rows["scene_id"]), kind="stable")
+        by_scene: dict[str, list[int]] = {}
+        for i in order:
+            by_scene.setdefault(rows["scene_id"][i], []).append(int(i))
+        picked = []
+        for scene_id, idx in by_scene.items():  # one array read per scene
+            a = ds.scene_arrays(scene_id)
+            row_of = {int(g): k for k, g in enumerate(a["grasp_ids"])}
+            view_row = {int(v.view_id): k for k, v in enumerate(a["views"])}
+            first = len(images)
+            for k, v in enumerate(a["views"]):
+                images.append(em_image_from_ddg(a["depth"][k], v.intrinsics))
+            for i in idx:
+                image_index.append(first + view_row[int(rows["view_id"][i])])
+                traj.append(a["traj_cam"][row_of[int(rows["grasp_id"][i])]])
+                types.append(int(rows["grasp_type"][i]))
+                picked.append(i)
+    grasps = grasp_vector(np.stack(traj), np.asarray(types))
+    outcome = np.asarray(rows["outcome"], dtype=object)[picked].astype(str)
+    gm = np.char.lower(np.asarray(rows["gm"], dtype=object)[picked].astype(str))
+    return ArraySource(np.stack(images), np.asarray(image_index), grasps, outcome, gm)
+
+
+def index_hash(root: str | os.PathLike, where: str | None = None) -> str:
+    """sha256 of the (grasp id, outcome) pairs a source would train on, for checkpoint sidecars."""
+    from ddg.data import Dataset
+
+    with Dataset.open(root) as ds:
+        t = ds.grasps(where=where, columns=["grasp_id", "outcome"], order_by="grasp_id")
+    h = hashlib.sha256()
+    h.update(np.asarray(t.column("grasp_id").to_pylist(), dtype="<i8").tobytes())
+    h.update("\n".join(t.column("outcome").to_pylist()).encode())
+    return h.hexdigest()

@@ -1,0 +1,60 @@
+"""Training an EM from a store: samples as stored, the train-em command, the checkpoint."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ddg.cli import main
+from ddg.data import Dataset
+from ddg.em import EMRanker, load_checkpoint
+from ddg.em._store_source import index_hash, store_source
+from ddg.errors import DatasetError
+
+DEMO = Path(__file__).resolve().parents[1] / "data" / "demo"
+ONE_SCENE = "scene_id = 'can_017-0'"
+
+
+def test_store_source_pairs_each_grasp_with_its_stored_view():
+    src = store_source(DEMO, ONE_SCENE)
+    with Dataset.open(DEMO) as ds:
+        rows = ds.grasps(where=ONE_SCENE, columns=["outcome", "view_id"], order_by="grasp_id")
+        n_views = len(ds.scene_arrays("can_017-0")["views"])
+    assert len(src) == rows.num_rows == 100
+    assert src.images.shape == (n_views, 3, 224, 224)
+    expected = (np.asarray(rows.column("outcome").to_pylist()) == "success").astype(int)
+    np.testing.assert_array_equal(src.tags.label, expected)
+    assert set(src.tags.gm) == {"gm1"}
+    # Grasps sharing a view share its image row; different views give different rows.
+    views = np.asarray(rows.column("view_id").to_pylist())
+    for v in np.unique(views)[:3]:
+        assert len(set(src.image_index[views == v])) == 1
+
+
+def test_store_source_with_no_rows_is_one_clear_error():
+    with pytest.raises(DatasetError, match="no grasps match"):
+        store_source(DEMO, "class = 'dustpan'")
+
+
+def test_index_hash_changes_with_the_rows():
+    assert index_hash(DEMO, ONE_SCENE) == index_hash(DEMO, ONE_SCENE)
+    assert index_hash(DEMO, ONE_SCENE) != index_hash(DEMO, "scene_id = 'mug_021-0'")
+
+
+def test_train_em_writes_a_checkpoint_that_ranks(tmp_path, capsys):
+    out = tmp_path / "em1.safetensors"
+    argv = ["train-em", "--data", str(DEMO), "--out", str(out), "--train-where", ONE_SCENE,
+            "--val-where", "scene_id = 'mug_021-0'", "--epochs", "1", "--batch-size", "50",
+            "--json"]  # fmt: skip
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["train"]["rows"] == 100 and summary["val"]["rows"] == 100
+    model, config, sidecar = load_checkpoint(out, hand="dlr2", arch="em1")
+    assert sidecar["index_hash"] == index_hash(DEMO, ONE_SCENE)
+    src = store_source(DEMO, ONE_SCENE)
+    image = src.images[0].numpy().transpose(1, 2, 0)
+    scores = EMRanker(model, config).score(image, src.grasps[:5].numpy())
+    assert scores.shape == (5,) and np.all((scores >= 0) & (scores <= 1))
