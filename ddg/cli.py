@@ -16,6 +16,7 @@ from ddg._commands.eval_gm import EvalGm
 from ddg._commands.generate import Generate
 from ddg._commands.objects import Objects
 from ddg._commands.propose import Propose
+from ddg._commands.record import Record
 from ddg._commands.scene import SceneCommand
 from ddg._commands.simulate import Simulate
 from ddg._commands.store import ExportDdg, ImportDdg, Query, Stats
@@ -30,6 +31,7 @@ Command = Union[  # noqa: UP007 (tyro reads the Annotated members of a typing.Un
     Annotated[Generate, tyro.conf.subcommand("generate")],
     Annotated[Objects, tyro.conf.subcommand("objects")],
     Annotated[Propose, tyro.conf.subcommand("propose")],
+    Annotated[Record, tyro.conf.subcommand("record")],
     Annotated[SceneCommand, tyro.conf.subcommand("scene")],
     Annotated[Simulate, tyro.conf.subcommand("simulate")],
     Annotated[Stats, tyro.conf.subcommand("stats")],

@@ -1,0 +1,60 @@
+"""Rerun recordings of scenes, GM candidates, densities, EM rankings, trials and GA/SA runs.
+
+Every function logs to an explicit ``rr.RecordingStream`` (never rerun's global one), so a
+viewer and tests can hold several. Entity tree (world z up, metres, seconds)::
+
+    world/table, world/object, world/cameras/view_07, world/clouds/view_07   static scene
+    world/candidates/rank_03 (+ /approach)      posed GM candidates, coloured by score
+    world/densities/<link>                      GM query densities (weighted points)
+    world/trials/rank_03/{hand/<link>, object, contacts, forces, events}   on ``sim_time``
+    world/tune/<method>/hand/<link>, tune/<method>/score                   on ``iteration``
+    ranking/<name>, ranking/success                                        on ``rank``
+
+Trajectories are sent column-wise (``rr.send_columns``). :func:`record_scene` writes one store
+scene to an .rrd whose blueprint (built from ``layouts/rerun_scene.toml``) is stored in the file.
+"""
+
+from ddg.record._blueprint import DEFAULT_LAYOUT, LayoutContext, build_blueprint, load_layout
+from ddg.record._ranking import RANK, log_ranking
+from ddg.record._scene import (
+    DEPTH_METER,
+    crop_pinhole,
+    log_candidates,
+    log_densities,
+    log_scene,
+    mesh3d,
+)
+from ddg.record._store import APPLICATION_ID, GraspSelection, RecordSummary, record_scene
+from ddg.record._trial import (
+    ITERATION,
+    SIM_TIME,
+    log_hand_static,
+    log_trial,
+    log_trial_per_frame,
+    log_tuning,
+)
+
+__all__ = [
+    "APPLICATION_ID",
+    "DEFAULT_LAYOUT",
+    "DEPTH_METER",
+    "ITERATION",
+    "RANK",
+    "SIM_TIME",
+    "GraspSelection",
+    "LayoutContext",
+    "RecordSummary",
+    "build_blueprint",
+    "crop_pinhole",
+    "load_layout",
+    "log_candidates",
+    "log_densities",
+    "log_hand_static",
+    "log_ranking",
+    "log_scene",
+    "log_trial",
+    "log_trial_per_frame",
+    "log_tuning",
+    "mesh3d",
+    "record_scene",
+]

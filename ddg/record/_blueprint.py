@@ -1,0 +1,139 @@
+"""Rerun blueprints built from a small declarative layout file (``layouts/rerun_*.toml``).
+
+A layout is a tree: ``root`` names a ``[group.NAME]`` (``kind`` horizontal | vertical | grid |
+tabs, ``items``, optional ``shares``); each item names another group or a ``[view.NAME]``
+(``type`` 3d | 2d | timeseries | textlog | barchart, ``title``, ``origin``, optional
+``contents``, a list of rerun query expressions). Origins and contents may use the placeholders
+``{trial}``, ``{view}`` and ``{cloud}``, filled from :class:`LayoutContext`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from pathlib import Path
+
+import rerun.blueprint as rrb
+
+from ddg.errors import ConfigError, known
+
+__all__ = [
+    "DEFAULT_LAYOUT",
+    "LayoutContext",
+    "build_blueprint",
+    "load_layout",
+]
+
+#: The layout ``ddg record`` uses unless told otherwise.
+DEFAULT_LAYOUT = Path(__file__).resolve().parents[2] / "layouts" / "rerun_scene.toml"
+
+_GROUPS = {
+    "horizontal": rrb.Horizontal,
+    "vertical": rrb.Vertical,
+    "grid": rrb.Grid,
+    "tabs": rrb.Tabs,
+}
+_VIEWS = {
+    "3d": rrb.Spatial3DView,
+    "2d": rrb.Spatial2DView,
+    "timeseries": rrb.TimeSeriesView,
+    "textlog": rrb.TextLogView,
+    "barchart": rrb.BarChartView,
+}
+_TOP_KEYS = {"name", "description", "root", "group", "view"}
+_GROUP_KEYS = {"kind", "items", "shares"}
+_VIEW_KEYS = {"type", "title", "origin", "contents"}
+
+
+@dataclasses.dataclass(frozen=True)
+class LayoutContext:
+    """Entity paths the placeholders of a layout stand for."""
+
+    trial: str = "world/trials/rank_00"
+    """``{trial}``: the trial the trial view replays."""
+    view: str = "world/cameras/view_00"
+    """``{view}``: the camera whose depth image the 2-D view shows."""
+    cloud: str = "world/clouds/view_00"
+    """``{cloud}``: the point cloud the 3-D views show."""
+
+
+def load_layout(path: str | Path | None = None) -> dict:
+    """Read and check a layout file (default :data:`DEFAULT_LAYOUT`); errors name the file."""
+    path = Path(path) if path is not None else DEFAULT_LAYOUT
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError as exc:
+        raise ConfigError(f"layout file {path} does not exist") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"layout file {path} is not valid TOML: {exc}") from exc
+    _check_keys(raw, _TOP_KEYS, "the top level", path)
+    groups, views = raw.get("group", {}), raw.get("view", {})
+    for name, g in groups.items():
+        _check_keys(g, _GROUP_KEYS, f"[group.{name}]", path)
+        if g.get("kind") not in _GROUPS:
+            raise ConfigError(
+                f"{path}: [group.{name}] kind {g.get('kind')!r}; known: {known(_GROUPS)}"
+            )
+        if not g.get("items"):
+            raise ConfigError(f"{path}: [group.{name}] needs a non-empty items list")
+        if "shares" in g and len(g["shares"]) != len(g["items"]):
+            raise ConfigError(f"{path}: [group.{name}] has {len(g['items'])} items but "
+                              f"{len(g['shares'])} shares")  # fmt: skip
+    for name, v in views.items():
+        _check_keys(v, _VIEW_KEYS, f"[view.{name}]", path)
+        if v.get("type") not in _VIEWS:
+            raise ConfigError(
+                f"{path}: [view.{name}] type {v.get('type')!r}; known: {known(_VIEWS)}"
+            )
+        if name in groups:
+            raise ConfigError(f"{path}: {name!r} is both a group and a view")
+    root = raw.get("root")
+    if root not in groups:
+        raise ConfigError(f"{path}: root {root!r} is not a group; groups: {known(groups)}")
+    _check_tree(root, groups, views, path, ())
+    return {"name": raw.get("name", path.stem), "root": root, "group": groups, "view": views}
+
+
+def _check_keys(table: dict, valid: set[str], where: str, path: Path) -> None:
+    if extra := set(table) - valid:
+        raise ConfigError(f"{path}: unknown keys {known(extra)} in {where}; known: {known(valid)}")
+
+
+def _check_tree(name: str, groups: dict, views: dict, path: Path, seen: tuple) -> None:
+    if name in seen:
+        raise ConfigError(f"{path}: group {name!r} contains itself ({' > '.join(seen)})")
+    for item in groups[name]["items"]:
+        if item in groups:
+            _check_tree(item, groups, views, path, (*seen, name))
+        elif item not in views:
+            raise ConfigError(f"{path}: [group.{name}] item {item!r} is neither a group nor a "
+                              f"view; known: {known([*groups, *views])}")  # fmt: skip
+
+
+def _fill(text: str, ctx: LayoutContext) -> str:
+    return text.format(**dataclasses.asdict(ctx))
+
+
+def _build(name: str, layout: dict, ctx: LayoutContext):
+    if name in layout["view"]:
+        v = layout["view"][name]
+        kwargs = {"origin": _fill(v.get("origin", "/"), ctx), "name": v.get("title", name)}
+        if "contents" in v:
+            kwargs["contents"] = [_fill(c, ctx) for c in v["contents"]]
+        return _VIEWS[v["type"]](**kwargs)
+    g = layout["group"][name]
+    children = [_build(item, layout, ctx) for item in g["items"]]
+    kwargs = {}
+    if "shares" in g and g["kind"] in ("horizontal", "vertical"):
+        kwargs["column_shares" if g["kind"] == "horizontal" else "row_shares"] = g["shares"]
+    return _GROUPS[g["kind"]](*children, **kwargs)
+
+
+def build_blueprint(
+    layout: dict | str | Path | None = None, context: LayoutContext | None = None
+) -> rrb.Blueprint:
+    """A rerun Blueprint from a layout (a dict from :func:`load_layout`, or a path to one)."""
+    if not isinstance(layout, dict):
+        layout = load_layout(layout)
+    root = _build(layout["root"], layout, context or LayoutContext())
+    return rrb.Blueprint(root, collapse_panels=False)

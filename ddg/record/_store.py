@@ -1,0 +1,242 @@
+"""``record_scene``: one store scene → one .rrd with its blueprint (what ``ddg record`` writes).
+
+Grasps are ranked by the stored GM rank, or by an EM checkpoint's success probability; the
+selection (``all``, ``top:N``, or grasp ids) keeps that order, and rank r is the r-th kept grasp.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+from ddg.errors import ConfigError, DatasetError, DdgError, known
+from ddg.record._blueprint import LayoutContext, build_blueprint, load_layout
+from ddg.record._ranking import log_ranking
+from ddg.record._scene import log_candidates, log_scene
+from ddg.record._style import rank_name, view_name
+from ddg.record._trial import log_trial
+
+__all__ = ["APPLICATION_ID", "GraspSelection", "RecordSummary", "record_scene"]
+
+#: Rerun application id of every ddg recording (blueprints are stored per application id).
+APPLICATION_ID = "ddg"
+
+_COLUMNS = ["grasp_id", "grasp_type", "grasp_type_name", "view_id", "likelihood", "gm_rank",
+            "outcome", "cause", "rec_frames"]  # fmt: skip
+
+
+@dataclasses.dataclass(frozen=True)
+class GraspSelection:
+    """Which grasps to record: ``all``, ``top:N`` (N ≥ 1 best-ranked) or ``ID[,ID...]``."""
+
+    top: int | None = None
+    ids: tuple[int, ...] | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> GraspSelection:
+        t = str(text).strip()
+        if t == "all":
+            return cls()
+        if t.startswith("top:"):
+            n = t[4:]
+            if not n.isdigit() or int(n) < 1:
+                raise ConfigError(f"--grasps {text!r}: top:N needs an integer N >= 1")
+            return cls(top=int(n))
+        try:
+            ids = tuple(int(s) for s in t.split(",") if s.strip())
+        except ValueError:
+            ids = ()
+        if not ids:
+            raise ConfigError(
+                f"--grasps {text!r}: expected all, top:N or comma-separated grasp ids"
+            )
+        return cls(ids=ids)
+
+
+@dataclasses.dataclass(frozen=True)
+class RecordSummary:
+    """What :func:`record_scene` wrote."""
+
+    path: Path
+    scene_id: str
+    ranker: str
+    n_candidates: int
+    n_trials: int
+    n_views: int
+    blueprint: str
+    bytes: int
+
+
+def _quote(s: str) -> str:
+    return "'" + s.replace("'", "''") + "'"
+
+
+def _scene_ids(ds) -> list[str]:
+    return ds.scenes(columns=["scene_id"]).column("scene_id").to_pylist()
+
+
+def _em_scores(ds, arrays: dict, rows: list[dict], local: np.ndarray, ckpt: Path) -> np.ndarray:
+    """(G,) EM success probabilities of a scene's grasps, each on its paired view's image.
+
+    The image is the stored EM image when the store has one, else it is computed from the
+    view's stored DDG depth PNG (``em_image_from_ddg``), as ``ddg train-em`` trains on.
+    """
+    try:
+        from ddg.em import EMRanker, load_checkpoint
+    except ImportError as exc:  # torch missing
+        raise DdgError(f"--em {ckpt}: ddg.em cannot be imported ({exc})") from exc
+    from ddg.sensing import em_image_from_ddg
+
+    model, config, _ = load_checkpoint(ckpt, hand=ds.info["hand"]["name"])
+    ranker = EMRanker(model, config)
+    views = [v.view_id for v in arrays["views"]]
+    view_of = np.array([r["view_id"] for r in rows])
+    types = np.array([r["grasp_type"] for r in rows])
+    out = np.full(len(rows), np.nan)
+    for v in np.unique(view_of):
+        sel = np.flatnonzero(view_of == v)
+        if int(v) not in views:
+            continue  # the paired view was not kept: no image to score on
+        k = views.index(int(v))
+        if arrays["em"] is not None:
+            img = np.asarray(arrays["em"][k], np.float32)
+        else:
+            img = em_image_from_ddg(arrays["depth"][k], arrays["views"][k].intrinsics)
+        out[sel] = ranker.score(img, arrays["traj_cam"][local[sel]], types[sel])
+    return out
+
+
+def _ranked(ds, arrays: dict, rows: list[dict], local: np.ndarray, em, sel: GraspSelection):
+    """(kept row indices best first, (G,) scores, ranker name) of a scene's grasp rows."""
+    if em is not None:
+        scores = _em_scores(ds, arrays, rows, local, Path(em))
+        order = np.argsort(-np.nan_to_num(scores, nan=-np.inf), kind="stable")
+        ranker = f"EM {Path(em).stem}"
+    else:
+        order = np.argsort([r["gm_rank"] for r in rows], kind="stable")
+        scores = np.array([r["likelihood"] for r in rows], np.float64)
+        ranker = "GM rank"
+    if sel.ids is not None:
+        pos = {r["grasp_id"]: k for k, r in enumerate(rows)}
+        if missing := [i for i in sel.ids if i not in pos]:
+            ids = [r["grasp_id"] for r in rows]
+            raise DatasetError(
+                f"grasp ids {', '.join(map(str, missing))} are not in scene "
+                f"{arrays['row']['scene_id']!r} (its {len(ids)} ids run "
+                f"{min(ids, default=0)}..{max(ids, default=0)})"
+            )
+        wanted = {pos[i] for i in sel.ids}
+        order = np.array([k for k in order if k in wanted], np.int64)
+    elif sel.top is not None:
+        order = order[: sel.top]
+    return order, scores, ranker
+
+
+def record_scene(
+    out: str | os.PathLike,
+    ds,
+    scene_id: str,
+    *,
+    grasps: str | GraspSelection = "all",
+    view_id: int | None = None,
+    em: str | os.PathLike | None = None,
+    layout: str | os.PathLike | dict | None = None,
+    trials: bool = True,
+    recording_id: str | None = None,
+) -> RecordSummary:
+    """Write ``out`` (.rrd): scene, ranked candidates, ranking, trials, and the blueprint.
+
+    Args:
+        ds: an open :class:`ddg.data.Dataset`.
+        grasps: ``"all"``, ``"top:N"`` or ``"ID,ID,..."`` (ids must be of this scene).
+        view_id: the view whose cloud and depth the blueprint shows (default: the first kept
+            view, the one the GM saw).
+        em: an EM checkpoint to rank by instead of the stored GM rank.
+        layout: a layout file or dict (default ``layouts/rerun_scene.toml``).
+        trials: also log each kept grasp's stored trial recording on ``sim_time``.
+    """
+    from ddg.hands import load_hand
+
+    out = Path(out)
+    if out.suffix != ".rrd":
+        raise ConfigError(f"output {out} must end in .rrd")
+    sel = grasps if isinstance(grasps, GraspSelection) else GraspSelection.parse(grasps)
+    lay = layout if isinstance(layout, dict) else load_layout(layout)
+    if not ds.has_scene(scene_id):
+        ids = _scene_ids(ds)
+        more = f" (and {len(ids) - 20} more)" if len(ids) > 20 else ""
+        raise DatasetError(f"no scene {scene_id!r} in {ds.root}; scenes: {known(ids[:20])}{more}")
+    arrays = ds.scene_arrays(scene_id)
+    table = ds.grasps(f"scene_id = {_quote(scene_id)}", columns=_COLUMNS, order_by="grasp_id")
+    rows = table.to_pylist()
+    gid0 = int(arrays["grasp_ids"][0]) if len(arrays["grasp_ids"]) else 0
+    local = np.array([r["grasp_id"] - gid0 for r in rows], np.int64)
+    order, scores, ranker = _ranked(ds, arrays, rows, local, em, sel)
+
+    views = arrays["views"]
+    vids = [v.view_id for v in views]
+    if view_id is None:
+        view_id = vids[0] if vids else 0
+    elif vids and view_id not in vids:
+        raise DatasetError(
+            f"view {view_id} is not kept in scene {scene_id!r}; views: {known(vids)}"
+        )
+    hand = load_hand(ds.info["hand"]["name"])
+    scene_row = arrays["row"]
+    obj_mesh = _object_mesh(scene_row)
+    from ddg.geometry import pose_to_matrix
+
+    T_world_object = pose_to_matrix(np.asarray(scene_row["position"]),
+                                    np.asarray(scene_row["quat_wxyz"]))  # fmt: skip
+    n = len(order)
+    ctx = LayoutContext(
+        trial=f"world/trials/{rank_name(0, n)}",
+        view=f"world/cameras/{view_name(view_id)}",
+        cloud=f"world/clouds/{view_name(view_id)}",
+    )
+    blueprint = build_blueprint(lay, ctx)
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or f"ddg-{scene_id}")
+    rec.save(out)
+    rec.send_blueprint(blueprint, make_active=True, make_default=True)
+    rec.send_recording_name(f"{scene_id} ({ranker})")
+    log_scene(rec, object_mesh=obj_mesh, T_world_object=T_world_object, views=views,
+              depth=arrays["depth"], clouds=arrays["clouds"])  # fmt: skip
+    kept = [rows[k] for k in order]
+    extra = {c: [r[c] for r in kept] for c in ("grasp_id", "grasp_type_name", "gm_rank",
+                                               "likelihood", "outcome", "view_id")}  # fmt: skip
+    log_candidates(rec, hand, np.asarray(arrays["traj_world"])[local[order]], scores[order],
+                   extra=extra)  # fmt: skip
+    log_ranking(rec, scores[order], name="em" if em is not None else "gm",
+                outcomes=[r["outcome"] for r in kept])  # fmt: skip
+    n_trials = 0
+    for r, row in enumerate(kept):
+        if not trials or not row["rec_frames"]:
+            continue
+        recording = ds.grasp_arrays(row["grasp_id"])["recording"]
+        if recording is None:
+            continue
+        log_trial(rec, hand, recording, f"world/trials/{rank_name(r, n)}", object_mesh=obj_mesh,
+                  outcome=row["outcome"], cause=row["cause"])  # fmt: skip
+        n_trials += 1
+    rec.flush()
+    rec.disconnect()
+    return RecordSummary(out, scene_id, ranker, n, n_trials, len(views), lay["name"],
+                         out.stat().st_size)  # fmt: skip
+
+
+def _object_mesh(row: dict):
+    """The object's mesh in its scaled object frame, None for a non-library object."""
+    from ddg.objects import make_object
+
+    try:
+        mesh = make_object(row["object_id"]).mesh.copy()
+    except DdgError:
+        return None  # a user's mesh without a library recipe: the cloud shows the object
+    mesh.apply_scale(float(row["scale"]))
+    return mesh

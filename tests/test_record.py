@@ -1,0 +1,255 @@
+"""ddg.record: .rrd files that rerun verifies, with the expected entities, timelines, blueprint."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ["RERUN_TELEMETRY_ENABLED"] = "false"
+
+import rerun as rr  # noqa: E402
+import tyro  # noqa: E402
+from rerun.chunk import RrdReader  # noqa: E402
+
+from ddg._commands.record import Record  # noqa: E402
+from ddg.errors import ConfigError, DatasetError, DdgError  # noqa: E402
+from ddg.record import (  # noqa: E402
+    GraspSelection,
+    build_blueprint,
+    crop_pinhole,
+    load_layout,
+    log_densities,
+    log_trial,
+    log_trial_per_frame,
+    log_tuning,
+    record_scene,
+)
+
+_RERUN = shutil.which("rerun", path=str(Path(sys.executable).parent)) or shutil.which("rerun")
+_ENV = {**os.environ, "RERUN_TELEMETRY_ENABLED": "false"}
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    from ddg.data import Dataset, DatasetWriter
+    from ddg.data._synthetic import synthetic_scene
+
+    root = tmp_path_factory.mktemp("record") / "store"
+    kw = synthetic_scene(0, n_grasps=12, n_views=3)
+    rng = np.random.default_rng(0)
+    kw["clouds"] = [rng.normal(0, 0.05, (200, 3)).astype(np.float32) for _ in kw["views"]]
+    with DatasetWriter(root, orphan_age_s=0) as w:
+        w.write_scene(**kw)
+    ds = Dataset.open(root)
+    yield ds, kw
+    ds.close()
+
+
+@pytest.fixture(scope="module")
+def recorded(store, tmp_path_factory):
+    ds, kw = store
+    out = tmp_path_factory.mktemp("rrd") / "scene.rrd"
+    summary = record_scene(out, ds, kw["scene"].scene_id)
+    return out, summary, kw
+
+
+def _chunks(path: Path, blueprint: bool = False):
+    r = RrdReader(path)
+    stores = r.blueprints() if blueprint else r.recordings()
+    assert len(stores) == 1
+    return list(r.stream(store=stores[0]))
+
+
+def _rows(path: Path) -> tuple[set[str], Counter]:
+    """Entity paths, and temporal rows per (entity, timeline)."""
+    paths, rows = set(), Counter()
+    for c in _chunks(path):
+        paths.add(c.entity_path)
+        if not c.is_static:
+            for t in c.timeline_names:
+                rows[(c.entity_path, t)] += c.num_rows
+    return paths, rows
+
+
+def _rerun(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([_RERUN, *args], capture_output=True, text=True, env=_ENV, timeout=60)
+
+
+@pytest.mark.skipif(_RERUN is None, reason="the rerun CLI is not installed")
+def test_recorded_file_passes_rrd_verify(recorded):
+    out, _, _ = recorded
+    res = _rerun("rrd", "verify", str(out))
+    assert res.returncode == 0, res.stderr
+    assert "verified without error" in res.stdout + res.stderr
+
+
+def test_recording_holds_the_scene_candidates_ranking_and_trials(recorded):
+    out, summary, kw = recorded
+    paths, rows = _rows(out)
+    n = len(kw["grasps"])
+    for p in ("/world/table", "/world/object", "/world/cameras/view_00", "/world/clouds/view_02"):
+        assert p in paths
+    assert {f"/world/candidates/rank_{r:02d}" for r in range(n)} <= paths
+    assert rows[("/ranking/gm", "rank")] == n
+    # the gm rank is the order: rank r is the grasp with gm_rank r, whose recording is recs[r]
+    recs = kw["recordings"]
+    assert summary.n_candidates == n and summary.n_trials == sum(r is not None for r in recs)
+    for r, rec in enumerate(recs):
+        root = f"/world/trials/rank_{r:02d}"
+        if rec is None:
+            assert f"{root}/hand/palm" not in paths
+            continue
+        for e in ("hand/palm", "hand/thumb_distal", "object", "contacts", "forces"):
+            assert rows[(f"{root}/{e}", "sim_time")] == rec.n_frames, e
+        assert rows[(f"{root}/events", "sim_time")] >= 2  # phase changes + outcome
+
+
+def test_hand_meshes_are_static_and_only_transforms_move(recorded):
+    out, _, _ = recorded
+    for c in _chunks(out):
+        names = c.to_record_batch().schema.names
+        if "/hand/" in c.entity_path:
+            has_mesh = any(n.startswith("Mesh3D:") for n in names)
+            assert has_mesh == c.is_static, c.entity_path
+
+
+def test_blueprint_is_stored_in_the_file_and_made_active(recorded):
+    out, summary, _ = recorded
+    chunks = _chunks(out, blueprint=True)
+    layout = load_layout()
+    views = [c for c in chunks if any("ViewBlueprint:class_identifier" in n
+                                      for n in c.to_record_batch().schema.names)]  # fmt: skip
+    assert len(views) == len(layout["view"]) and summary.blueprint == "rerun_scene"
+    if _RERUN is not None:
+        printed = _rerun("rrd", "print", str(out)).stdout
+        assert "BlueprintActivationCommand" in printed and "make_active: true" in printed
+
+
+@pytest.mark.parametrize(
+    ("argv", "error", "match"),
+    [
+        (["--scene", "nope-0"], DatasetError, "no scene 'nope-0'.*scenes:"),
+        (["--grasps", "top:0"], ConfigError, "top:N needs an integer N >= 1"),
+        (["--grasps", "12345"], DatasetError, "grasp ids 12345 are not in scene"),
+        (["--grasps", "a,b"], ConfigError, "expected all, top:N or comma-separated"),
+        (["--em", "x.safetensors"], DdgError, "does not exist"),
+    ],
+)
+def test_bad_input_is_one_clear_error_and_writes_nothing(store, tmp_path, argv, error, match):
+    ds, kw = store
+    out = tmp_path / "bad.rrd"
+    args = ["--data", str(ds.root), "--scene", kw["scene"].scene_id, "--out", str(out), *argv]
+    with pytest.raises(error, match=match):
+        tyro.cli(Record, args=args).run()
+    assert not out.exists()
+
+
+def test_top_n_and_ids_keep_the_ranking_order(store, tmp_path):
+    ds, kw = store
+    sid = kw["scene"].scene_id
+    ids = ds.grasps(f"scene_id = '{sid}'", columns=["grasp_id"], order_by="gm_rank")
+    ids = ids.column("grasp_id").to_pylist()
+    s = record_scene(tmp_path / "top.rrd", ds, sid, grasps="top:3", trials=False)
+    paths, rows = _rows(tmp_path / "top.rrd")
+    assert s.n_candidates == 3 and rows[("/ranking/gm", "rank")] == 3
+    assert "/world/candidates/rank_03" not in paths and not any("trials" in p for p in paths)
+    sel = GraspSelection.parse(f"{ids[5]},{ids[1]}")
+    s = record_scene(tmp_path / "ids.rrd", ds, sid, grasps=sel, trials=False)
+    assert s.n_candidates == 2
+
+
+def test_per_frame_baseline_logs_the_same_rows_as_send_columns(store, tmp_path):
+    from ddg.hands import load_hand
+
+    ds, kw = store
+    hand = load_hand("dlr2")
+    rec_data = next(r for r in kw["recordings"] if r is not None)
+    counts = []
+    for fn, name in ((log_trial, "cols.rrd"), (log_trial_per_frame, "rows.rrd")):
+        rec = rr.RecordingStream("ddg-test")
+        rec.save(tmp_path / name)
+        fn(rec, hand, rec_data, "world/trials/t", outcome="failure", cause="slipped")
+        rec.flush()
+        rec.disconnect()
+        rows = _rows(tmp_path / name)[1]
+        counts.append({k: v for k, v in rows.items() if k[1] == "sim_time"})  # not log_time
+    assert counts[0] == counts[1] and len(counts[0]) == 16 + 4
+
+
+def test_tuning_and_densities_log_on_their_timelines(tmp_path):
+    from ddg.hands import load_hand
+    from ddg.opt import TuneResult
+
+    hand = load_hand("dlr2")
+    k, w = 6, 10
+    path = np.tile(hand.waypoint(pos=(0.0, 0.0, 0.5)), (k + 1, w, 1))
+    path[:, :, 2] += np.linspace(0, 0.1, k + 1)[:, None]
+    result = TuneResult("ga1", path[-1], 0, path, np.linspace(0.2, 0.8, k + 1), 0.8,
+                        np.ones(k, bool))  # fmt: skip
+    rec = rr.RecordingStream("ddg-test")
+    rec.save(tmp_path / "tune.rrd")
+    log_tuning(rec, hand, result, np.eye(4))
+    samples = {
+        "palm": (np.zeros((5, 3)), np.ones(5) / 5),
+        "fore_distal": (np.ones((3, 3)), np.ones(3)),
+    }
+    log_densities(rec, samples)
+    rec.flush()
+    rec.disconnect()
+    paths, rows = _rows(tmp_path / "tune.rrd")
+    assert rows[("/tune/ga1/score", "iteration")] == k + 1
+    assert rows[("/world/tune/ga1/hand/palm", "iteration")] == k + 1
+    assert {"/world/densities/palm", "/world/densities/fore_distal"} <= paths
+
+
+def test_crop_pinhole_is_the_camera_turned_half_a_turn():
+    from ddg.sensing import CARMINE_1_09, View
+
+    T, pinhole = crop_pinhole(View(np.eye(4), CARMINE_1_09, 0))
+    assert np.allclose(T[:3, :3], np.diag([-1.0, -1.0, 1.0]))
+    K = np.asarray(pinhole.image_from_camera.as_arrow_array().to_pylist()[0]).reshape(3, 3).T
+    assert np.allclose(K[:2, 2], 112.0)  # the 460 x 460 crop is centred on the optical axis
+    # a point to the camera's right (+x) shows on the left of the flipped DDG image
+    p = T[:3, :3].T @ np.array([0.05, 0.0, 1.0])
+    assert (K @ (p / p[2]))[0] < 112.0
+
+
+def test_layout_errors_name_the_file_and_the_valid_values(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('root = "main"\n[group.main]\nkind = "stack"\nitems = ["x"]\n')
+    with pytest.raises(ConfigError, match=r"bad\.toml.*kind 'stack'; known: grid, horizontal"):
+        load_layout(bad)
+    bad.write_text('root = "main"\ncolour = 1\n[group.main]\nkind = "tabs"\nitems = ["x"]\n')
+    with pytest.raises(ConfigError, match="unknown keys colour"):
+        load_layout(bad)
+    bad.write_text('root = "main"\n[group.main]\nkind = "tabs"\nitems = ["x"]\n')
+    with pytest.raises(ConfigError, match="item 'x' is neither a group nor a view"):
+        build_blueprint(bad)
+
+
+def test_em_checkpoint_ranks_by_descending_success_probability(tmp_path):
+    from ddg.data import Dataset, DatasetWriter
+    from ddg.data._synthetic import synthetic_scene
+    from ddg.em import EMConfig, build_model, save_checkpoint
+
+    ckpt = save_checkpoint(tmp_path / "em1", build_model(EMConfig(arch="em1", preset="lite")))
+    kw = synthetic_scene(1, n_grasps=8, n_views=2)
+    kw["em_images"] = np.random.default_rng(1).uniform(0, 1, (2, 224, 224, 3)).astype(np.float16)
+    with DatasetWriter(tmp_path / "s", orphan_age_s=0) as w:
+        w.write_scene(**kw)
+    with Dataset.open(tmp_path / "s") as ds:
+        s = record_scene(tmp_path / "em.rrd", ds, kw["scene"].scene_id, em=ckpt, trials=False)
+    assert s.ranker == "EM em1" and s.n_candidates == 8
+    (scores,) = [
+        np.concatenate(c.to_record_batch().column("Scalars:scalars").to_pylist())
+        for c in _chunks(tmp_path / "em.rrd")
+        if c.entity_path == "/ranking/em" and not c.is_static
+    ]
+    assert len(scores) == 8 and np.all(np.diff(scores) <= 0)
