@@ -9,7 +9,6 @@ q and −q are the same rotation; :func:`quat_canonical` picks the one with w �
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ddg.errors import ConfigError
 
@@ -120,8 +119,25 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     R = np.asarray(R, dtype=np.float64)
     if R.shape[-2:] != (3, 3):
         raise ConfigError(f"rotation matrices must have shape (..., 3, 3); got {R.shape}")
-    flat = R.reshape(-1, 3, 3)
-    q = Rotation.from_matrix(flat).as_quat(scalar_first=True)
+    m = R.reshape(-1, 3, 3)
+    m00, m11, m22 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
+    # Shepperd: build q from the largest of 4w², 4x², 4y², 4z² (well conditioned), batched.
+    t = np.stack([m00 + m11 + m22, m00 - m11 - m22, m11 - m00 - m22, m22 - m00 - m11], axis=1)
+    k = np.argmax(t, axis=1)
+    s = np.sqrt(np.maximum(1.0 + t[np.arange(len(m)), k], 1e-300))
+    d21, d02, d10 = m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0], m[:, 1, 0] - m[:, 0, 1]
+    s21, s02, s10 = m[:, 2, 1] + m[:, 1, 2], m[:, 0, 2] + m[:, 2, 0], m[:, 1, 0] + m[:, 0, 1]
+    cand = np.stack(
+        [
+            np.stack([s * s, d21, d02, d10], axis=1),
+            np.stack([d21, s * s, s10, s02], axis=1),
+            np.stack([d02, s10, s * s, s21], axis=1),
+            np.stack([d10, s02, s21, s * s], axis=1),
+        ],
+        axis=1,
+    )
+    q = cand[np.arange(len(m)), k] / (2.0 * s[:, None])
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
     return quat_canonical(q.reshape(R.shape[:-2] + (4,)))
 
 
