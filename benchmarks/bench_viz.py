@@ -1,7 +1,8 @@
 """Server-side speed of the viser app (issue targets in brackets).
 
-scene open → all layers sent (≤ 1 s), re-rank of a scene's candidates (≤ 0.5 s), replay
-updates per second (≥ 20), a Browse filter on the 2.4M-row benchmark store (≤ 0.2 s).
+scene open → all layers sent (≤ 1 s), re-rank of a scene's candidates by an (untrained) EM1
+lite checkpoint and by GM likelihood (≤ 0.5 s), replay updates per second (≥ 20), a Browse
+filter on the 2.4M-row benchmark store (≤ 0.2 s); GA1 through ``ddg.opt`` is reported too.
 
     .venv/bin/python benchmarks/bench_viz.py [--store out/bench_store]
 """
@@ -15,11 +16,8 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from ddg_viz import App
 from ddg_viz._demo_store import build_demo_store
-from ddg_viz._scorers import Scorer
 
 
 def _port() -> int:
@@ -28,33 +26,40 @@ def _port() -> int:
         return s.getsockname()[1]
 
 
-def _em() -> Scorer:
-    def score(bundle, cands):
-        d = np.linalg.norm(cands.waypoints[:, -1, :3] - cands.waypoints[:, -1, :3].mean(0), axis=1)
-        return 1.0 / (1.0 + np.exp(20.0 * (d - 0.05)))
+def _em(folder: Path) -> str:
+    """An untrained EM1 lite checkpoint in ``folder`` (the real ranker path); returns its name."""
+    from ddg.em import EMConfig, build_model, save_checkpoint
+    from ddg.hands import load_hand
 
-    return Scorer("bench EM", score)
+    config = EMConfig.for_hand(load_hand("dlr2"), arch="em1", preset="lite")
+    return save_checkpoint(folder / "em1_lite", build_model(config), config).stem
 
 
 def bench_scene(n_scenes: int = 4) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "store"
         ids = build_demo_store(root, n_scenes=n_scenes, n_grasps=40, n_views=3)
-        app = App(root, None, "browse", port=_port(), scorers=[_em()])
+        em = _em(Path(tmp))
+        app = App(root, tmp, "browse", port=_port())
         try:
             s = app.session_for_test()
-            opens, ranks, ups = [], [], []
+            opens, ups, tunes = [], [], []
+            ranks = {"em_cold": [], "em_warm": [], "gm": []}
             for sid in ids:
                 app.bundles = type(app.bundles)()  # cold: arrays, mesh and cloud read again
                 t = time.perf_counter()
                 s.open_scene(sid)
                 app.server.flush()
                 opens.append(time.perf_counter() - t)
-                for name in ("bench EM", "GM likelihood"):
-                    t = time.perf_counter()
+                for kind, name in (("em_cold", em), ("em_warm", em), ("gm", "GM likelihood")):
+                    t = time.perf_counter()  # cold: one EM image pass per view, then cached
                     s.rerank(name)
                     app.server.flush()
-                    ranks.append(time.perf_counter() - t)
+                    ranks[kind].append(time.perf_counter() - t)
+                s.rerank(em)
+                t = time.perf_counter()
+                s.panels["tune"].run(animate_s=0.0)
+                tunes.append(time.perf_counter() - t)
                 i = next(k for k, o in enumerate(s.candidates.outcome) if o != "collided")
                 s.select_candidate(i)
                 r = s.panels["replay"]
@@ -67,8 +72,9 @@ def bench_scene(n_scenes: int = 4) -> dict:
             return {
                 "scene_open_s": max(opens),
                 "scene_open_median_s": statistics.median(opens),
-                "rerank_s": max(ranks),
+                **{f"rerank_{k}_s": max(v) for k, v in ranks.items()},
                 "replay_updates_per_s": min(ups),
+                "tune_ga1_s": max(tunes),
             }
         finally:
             app.stop()

@@ -12,7 +12,8 @@ DEMO_DATA = REPO_ROOT / "data" / "demo"
 EM_CHECKPOINTS = REPO_ROOT / "ddg" / "em" / "checkpoints"
 """Directory searched for shipped EM checkpoints (``ddg-viz`` with no ``--em``)."""
 
-CHECKPOINT_SUFFIXES = (".pt", ".pth", ".ckpt")
+CHECKPOINT_SUFFIXES = (".safetensors",)
+"""EM checkpoint weights files (each with a ``.json`` sidecar, as ``ddg.em.save_checkpoint``)."""
 
 LAYOUTS = REPO_ROOT / "layouts"
 DEFAULT_LAYOUT = "browse"

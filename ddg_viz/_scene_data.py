@@ -143,6 +143,20 @@ class SceneBundle:
     def depth_image(self, view_id: int) -> np.ndarray:
         return self._depth[self.view_ids.index(view_id)]
 
+    def em_image(self, view_id: int) -> np.ndarray:
+        """(224, 224, 3) float32 EM input of a view, from its stored DDG depth PNG (cached)."""
+        img = self._em_images.get(view_id)
+        if img is None:
+            from ddg.sensing import em_image_from_ddg
+
+            img = em_image_from_ddg(self.depth_image(view_id), self.view(view_id).intrinsics)
+            self._em_images[view_id] = img
+        return img
+
+    @cached_property
+    def _em_images(self) -> dict:
+        return {}
+
     @cached_property
     def _features(self) -> dict:
         return {}

@@ -1,14 +1,16 @@
 """Rankers of a scene's candidates: GM likelihood, stored EM columns, EM checkpoints.
 
 A scorer maps a scene's candidates to (M,) scores, higher = better; EM scores are success
-probabilities. ``ddg.em`` is imported softly: until it exports ``load_checkpoint`` a found
-checkpoint is listed but loading it gives a clear error instead of a crash.
+probabilities. A checkpoint scorer also carries its ``ddg.em.EMRanker``, which the Tune panel
+hands to ``ddg.opt``.
 """
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +19,8 @@ from ddg.errors import DdgError
 from ddg_viz._defaults import CHECKPOINT_SUFFIXES
 
 GM_LIKELIHOOD = "GM likelihood"
+FEATURE_CACHE = 160
+"""Views whose EM image features a checkpoint scorer keeps (the demo store's 8 scenes × 20)."""
 
 
 @dataclass(frozen=True)
@@ -26,7 +30,31 @@ class Scorer:
     name: str
     score: Callable
     is_em: bool = True
-    differentiable: bool = False
+    ranker: object | None = None
+    """The ``ddg.em.EMRanker`` of a checkpoint (None for GM and stored columns): tuning needs it."""
+    lock: threading.Lock = field(default_factory=threading.Lock, compare=False, repr=False)
+    cache: OrderedDict = field(default_factory=OrderedDict, compare=False, repr=False)
+    """ViewFeatures by (scene id, view id), most recent last: an image pass is the slow part."""
+
+    @property
+    def tunable(self) -> bool:
+        return self.ranker is not None
+
+    def features(self, bundle, view_id: int):
+        """The ranker's ``ViewFeatures`` of one view, cached. Sessions share the ranker; the lock
+        keeps its own one-view cache from handing one page's features to another page's call."""
+        if self.ranker is None:
+            raise DdgError(f"ranker {self.name!r} is not an EM checkpoint")
+        key = (bundle.scene_id, int(view_id))
+        with self.lock:
+            if key in self.cache:
+                self.cache.move_to_end(key)
+                return self.cache[key]
+            feats = self.ranker.image_features(bundle.em_image(int(view_id)))
+            self.cache[key] = feats
+            while len(self.cache) > FEATURE_CACHE:
+                self.cache.popitem(last=False)
+            return feats
 
 
 def gm_likelihood() -> Scorer:
@@ -64,19 +92,18 @@ def load_checkpoint_scorer(path: Path, hand: str) -> Scorer:
     the view's stored DDG depth PNG (``ddg.sensing.em_image_from_ddg``), as the EM was trained.
     """
     from ddg.em import EMRanker, load_checkpoint, to_camera_frame
-    from ddg.sensing import em_image_from_ddg
 
     model, config, _ = load_checkpoint(Path(path), hand=hand)
     ranker = EMRanker(model, config)
 
     def score(bundle, cands):
         out = np.zeros(len(cands), np.float64)
-        for v in np.unique(cands.view_id):  # one cached image pass per view
+        for v in np.unique(cands.view_id):  # one image pass per view
             sel = np.flatnonzero(cands.view_id == v)
-            view = bundle.view(int(v))
-            image = em_image_from_ddg(bundle.depth_image(int(v)), view.intrinsics)
-            w_cam = to_camera_frame(cands.waypoints[sel], view.T_world_cam)
-            out[sel] = ranker.score(image, w_cam, cands.grasp_type[sel])
+            feats = scorer.features(bundle, int(v))
+            w_cam = to_camera_frame(cands.waypoints[sel], bundle.view(int(v)).T_world_cam)
+            out[sel] = ranker.score(feats, w_cam, cands.grasp_type[sel])
         return out
 
-    return Scorer(Path(path).stem, score, differentiable=True)
+    scorer = Scorer(Path(path).stem, score, ranker=ranker)
+    return scorer

@@ -66,7 +66,9 @@ class App:
                 sc = load_checkpoint_scorer(path, self.hand_name)
                 self._scorers[sc.name] = sc
             except DdgError as exc:
-                self._error("EM checkpoint", str(exc))
+                self._error("EM checkpoint", f"{path.name} not loaded: {exc}")
+            except Exception as exc:  # noqa: BLE001 - a broken checkpoint must not stop the app
+                self._error("EM checkpoint", f"{path.name} not loaded: {type(exc).__name__}: {exc}")
         if em and not find_checkpoints(Path(em)):
             log.info("no EM checkpoint at %s: ranking by GM likelihood only", em)
         for sc in scorers or []:

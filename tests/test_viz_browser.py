@@ -55,15 +55,16 @@ def browser():
 
 @pytest.fixture(scope="module")
 def app(tmp_path_factory):
-    from test_viz_session import free_port, target_em
+    """The app on the bundled demo store, with an untrained EM1 lite checkpoint to rank with."""
+    from test_viz_session import free_port, save_lite_checkpoint
 
-    from ddg_viz._demo_store import build_demo_store
+    from ddg_viz._defaults import DEMO_DATA
 
-    demo_store = tmp_path_factory.mktemp("vizb") / "store"
-    build_demo_store(demo_store, n_scenes=2, n_grasps=8, n_views=2)
-    a = App(
-        demo_store, None, Layout(name="all", open=PANELS), port=free_port(), scorers=[target_em()]
-    )
+    if not (DEMO_DATA / "meta" / "info.json").is_file():
+        pytest.skip(f"no bundled demo store at {DEMO_DATA}")
+    em_dir = tmp_path_factory.mktemp("vizb-em")
+    save_lite_checkpoint(em_dir)
+    a = App(DEMO_DATA, em_dir, Layout(name="all", open=PANELS), port=free_port())
     yield a
     a.stop()
 
@@ -124,26 +125,37 @@ def test_open_rank_replay_tune_in_browser(open_page):
 def flow(page, s) -> None:
     page.get_by_role("button", name="Open scene").click()
     wait_for(lambda: s.bundle is not None, what="the scene to open")
+    assert s.events[-2:] == [f"open {s.bundle.scene_id}", "rank GM likelihood"]
     time.sleep(1.0)  # let the software renderer draw the new layers
     assert canvas_is_drawn(page), "the 3D canvas looks blank"
 
-    pick(page, "Ranker", "test EM")
-    wait_for(lambda: s.ranking.scorer == "test EM", what="re-ranking with the EM")
+    gm_scores = s.ranking.scores
+    pick(page, "Ranker", "em1_lite")
+    wait_for(lambda: s.ranking.scorer == "em1_lite", timeout=30, what="re-ranking with the EM")
+    assert s.ranking.scores is not gm_scores and np.all(
+        (s.ranking.scores > 0) & (s.ranking.scores < 1)
+    )
 
     label = page.get_by_label("Candidate", exact=True)
     label.click()
-    page.get_by_role("option").first.click()
+    page.get_by_role("option").nth(1).click()  # the first is already shown: no change event
     wait_for(lambda: s.selected is not None, what="a candidate selection")
     replay = s.panels["replay"]
     if replay.recording is None:  # collided grasps have no recording: take another
         i = next(k for k, o in enumerate(s.candidates.outcome) if o != "collided")
         s.select_candidate(i)
+    assert replay.recording is not None and replay.frame == 0
     page.get_by_role("button", name="Play / pause").click()
     wait_for(lambda: replay.frame > 0, what="the replay to advance")
 
+    tune = s.panels["tune"]
+    assert tune.result is None
     page.get_by_role("button", name="Run", exact=True).click()
-    wait_for(lambda: "tune GA1" in s.events, timeout=30, what="GA1 to finish")
-    assert s.panels["tune"].iterates[-1][1] >= s.panels["tune"].iterates[0][1]
+    wait_for(lambda: "tune GA1" in s.events, timeout=60, what="GA1 (ddg.opt) to finish")
+    res = tune.result
+    assert res.method == "ga1" and res.n_iterations == 50 and tune.start == s.selected
+    assert res.score >= res.start_score - 1e-6 and len(tune.gui_plot.data[1]) == 51
+    np.testing.assert_allclose(tune.path_world[0], s.candidates.waypoints[s.selected], atol=1e-9)
 
 
 def test_two_pages_keep_independent_selections(open_page):

@@ -6,14 +6,16 @@ import json
 import shutil
 import socket
 import time
+from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from ddg.errors import DdgError
 from ddg_viz import App, load_layout
+from ddg_viz._defaults import DEMO_DATA
 from ddg_viz._layout import available
-from ddg_viz._scorers import Scorer
 from ddg_viz.app import is_loopback
 
 
@@ -23,15 +25,21 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def target_em() -> Scorer:
-    """A smooth stand-in EM for tests: success probability falls with the final wrist's
-    distance from a point 5 cm above the table centre."""
+def save_lite_checkpoint(folder: Path, hand_name: str = "dlr2", stem: str = "em1_lite") -> Path:
+    """An untrained EM1 lite checkpoint for ``hand_name``: ``folder/<stem>.safetensors``."""
+    from ddg.em import EMConfig, build_model, save_checkpoint
+    from ddg.hands import load_hand
 
-    def score(bundle, cands):
-        d = np.linalg.norm(cands.waypoints[:, -1, :3] - [0.0, 0.0, 0.05], axis=1)
-        return 1.0 / (1.0 + np.exp(20.0 * (d - 0.08)))
+    config = EMConfig.for_hand(load_hand(hand_name), arch="em1", preset="lite")
+    meta = {"note": "untrained, for the viewer tests"}
+    return save_checkpoint(folder / f"{stem}.safetensors", build_model(config), config, meta)
 
-    return Scorer("test EM", score)
+
+@pytest.fixture(scope="session")
+def em_dir(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("em")
+    save_lite_checkpoint(folder)
+    return folder
 
 
 @pytest.fixture(scope="session")
@@ -44,8 +52,18 @@ def demo_store(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def app(demo_store):
-    a = App(demo_store, None, "browse", port=free_port(), scorers=[target_em()])
+def app(demo_store, em_dir):
+    a = App(demo_store, em_dir, "browse", port=free_port())
+    yield a
+    a.stop()
+
+
+@pytest.fixture(scope="module")
+def bundled_app(em_dir):
+    """The app on the bundled demo store (real GM1 grasps, simulated outcomes, recordings)."""
+    if not (DEMO_DATA / "meta" / "info.json").is_file():
+        pytest.skip(f"no bundled demo store at {DEMO_DATA}")
+    a = App(DEMO_DATA, em_dir, "browse", port=free_port())
     yield a
     a.stop()
 
@@ -76,22 +94,101 @@ def test_select_grasp_loads_replay_and_plays(app):
     assert s.candidate_facts(i)["outcome"] == s.candidates.outcome[i]
 
 
-def test_rerank_with_em_changes_order(app):
+def test_em_checkpoint_is_offered_as_a_ranker(app):
+    s = app.session_for_test()
+    assert "em1_lite" in app.scorer_names() and app.scorer("em1_lite").tunable
+    assert "em1_lite" in s.panels["rank"].gui_scorer.options
+
+
+def test_rerank_with_em_checkpoint_scores_each_grasp_on_its_view(app):
+    from ddg.em import to_camera_frame
+
     s = app.session_for_test()
     s.open_scene(s.panels["browse"].scene_ids[0])
-    s.rerank("test EM")
-    assert s.ranking.scorer == "test EM"
-    assert s.candidate_facts(0)["em_score"] is not None
+    s.rerank("em1_lite")
+    c, r = s.candidates, s.ranking
+    assert r.scorer == "em1_lite" and r.history[-1] == "em1_lite"
+    assert np.all((r.scores > 0) & (r.scores < 1))
+    v = int(c.view_id[0])
+    sel = np.flatnonzero(c.view_id == v)
+    direct = app.scorer("em1_lite").ranker.score(
+        s.bundle.em_image(v),
+        to_camera_frame(c.waypoints[sel], s.bundle.view(v).T_world_cam),
+        c.grasp_type[sel],
+    )
+    np.testing.assert_allclose(r.scores[sel], direct, rtol=1e-5)
+    assert s.candidate_facts(0)["em_score"] == pytest.approx(r.scores[0])
     assert np.isfinite(s.panels["rank"].curves["optimal"][0])
 
 
-def test_tune_ga1_raises_em_score(app):
+def test_tune_ga1_starts_at_the_em_top_grasp_through_ddg_opt(app):
     s = app.session_for_test()
     s.open_scene(s.panels["browse"].scene_ids[1])
-    s.rerank("test EM")
-    its = s.panels["tune"].run(animate_s=0.0)
-    assert len(its) == 51 and its[-1][1] >= its[0][1]
+    s.rerank("em1_lite")
+    tune = s.panels["tune"]
+    res = tune.run(animate_s=0.0)
+    assert res.method == "ga1" and res.n_iterations == 50 and len(res.scores) == 51
+    assert tune.start == int(s.top(1)[0])
+    np.testing.assert_allclose(tune.path_world[0], s.candidates.waypoints[tune.start], atol=1e-9)
+    assert res.score >= res.start_score - 1e-6
+    assert len(tune.gui_plot.data[1]) == 51 and tune.gui_iter.value == 50
     assert "tune GA1" in s.events
+
+
+def test_tune_sa_on_the_selected_grasp_uses_the_panel_parameters(app):
+    s = app.session_for_test()
+    s.open_scene(s.panels["browse"].scene_ids[0])
+    s.rerank("em1_lite")
+    s.select_candidate(3)
+    tune = s.panels["tune"]
+    tune.gui_method.value = "SA3"
+    tune.gui_sa["iterations"].value = 2
+    tune.gui_sa["sigma_position"].value = 0.01
+    res = tune.run(animate_s=0.0)
+    assert res.method == "sa3" and 1 <= res.n_iterations <= 2 and tune.start == 3
+    assert res.score >= res.start_score
+
+
+def test_tune_rejects_an_out_of_range_parameter_with_a_notification(app):
+    s = app.session_for_test()
+    s.open_scene(s.panels["browse"].scene_ids[0])
+    s.rerank("em1_lite")
+    tune = s.panels["tune"]
+    tune.gui_ga["lr_joint"].value = -1.0
+    assert s.guard("Tune", tune.run, 0.0) is None
+    assert s.notices[-1].error and "lr_joint" in s.notices[-1].body
+    assert tune.result is None
+
+
+def test_tune_with_gm_likelihood_says_it_needs_an_em_checkpoint(app, demo_store):
+    s = app.session_for_test()
+    s.open_scene(s.panels["browse"].scene_ids[0])
+    s.rerank("GM likelihood")
+    s.guard("Tune", s.panels["tune"].run, 0.0)
+    assert s.notices[-1].error and "EM checkpoint" in s.notices[-1].body
+    assert "em1_lite" in s.notices[-1].body  # says which one to pick
+    bare = App(demo_store, None, "browse", port=free_port())
+    try:
+        t = bare.session_for_test()
+        t.open_scene(t.panels["browse"].scene_ids[0])
+        t.guard("Tune", t.panels["tune"].run, 0.0)
+        assert "--em" in t.notices[-1].body
+    finally:
+        bare.stop()
+
+
+def test_simulate_tuned_grasp_shows_original_and_tuned_side_by_side(bundled_app):
+    s = bundled_app.session_for_test()
+    s.open_scene(s.panels["browse"].scene_ids[0])
+    s.rerank("em1_lite")
+    tune = s.panels["tune"]
+    tune.gui_ga["iterations"].value = 5
+    res = tune.run(animate_s=0.0)
+    out = tune.simulate()
+    assert out["original"] == s.candidates.outcome[tune.start]
+    assert out["tuned"] in ("success", "failure", "collided")
+    assert out["em"] == (res.start_score, res.score)
+    assert "| original |" in tune.gui_result.content and "| tuned |" in tune.gui_result.content
 
 
 def test_two_sessions_keep_independent_selections(app):
@@ -141,29 +238,28 @@ def test_newer_store_format_is_a_notification(demo_store, tmp_path):
         a.stop()
 
 
-def test_checkpoint_for_another_hand_is_a_notification(demo_store, tmp_path):
-    import torch
-
-    torch.save({"hand": "shadow", "state_dict": {}}, tmp_path / "em_shadow.pt")
+def test_checkpoint_for_another_hand_is_a_notification(demo_store, em_dir, tmp_path):
+    shutil.copy(em_dir / "em1_lite.safetensors", tmp_path / "em1_lite.safetensors")
+    shutil.copy(em_dir / "em1_lite.json", tmp_path / "em1_lite.json")
+    save_lite_checkpoint(tmp_path, hand_name="shadow", stem="em1_shadow")
     a = App(demo_store, tmp_path, "browse", port=free_port())
     try:
-        s = a.session_for_test()
-        a._connect(
-            type(
-                "C",
-                (),
-                {
-                    "client_id": 99,
-                    "add_notification": lambda *a, **k: None,
-                    "scene": a.server.scene,
-                    "gui": a.server.gui,
-                    "atomic": a.server.atomic,
-                },
-            )()
+        assert any("em1_shadow" in body and "'shadow'" in body for _, body in a.errors)
+        assert a.scorer_names() == ["GM likelihood", "em1_lite"]
+        shown = []
+        client = SimpleNamespace(
+            client_id=99,
+            scene=a.server.scene,
+            gui=a.server.gui,
+            atomic=a.server.atomic,
+            add_notification=lambda title, body, **kw: shown.append(body),
         )
-        assert any("shadow" in body for _, body in a.errors)
-        assert a.scorer_names() == ["GM likelihood"]
-        assert s.app is a
+        a._connect(client)
+        assert any("shadow" in body for body in shown)
+        s = a.sessions[99]  # the server keeps serving: the good checkpoint still ranks
+        s.open_scene(s.panels["browse"].scene_ids[0])
+        s.rerank("em1_lite")
+        assert s.ranking.scorer == "em1_lite"
     finally:
         a.stop()
 

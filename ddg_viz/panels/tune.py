@@ -1,5 +1,6 @@
-"""Tune: GA1–3 / SA1–3 on the EM (paper defaults editable), iterates animated on a hand, EM
-score per iteration, and the simulated outcome of the tuned grasp next to the original's."""
+"""Tune: GA1–3 / SA1–3 from ``ddg.opt`` on an EM checkpoint (paper defaults editable), the
+iterates animated on a hand, the EM score per iteration, and the simulated outcome of the
+tuned grasp next to the original's."""
 
 from __future__ import annotations
 
@@ -9,30 +10,43 @@ import time
 
 import numpy as np
 
+from ddg.em import to_camera_frame, to_world_frame
 from ddg.errors import DdgError
-from ddg_viz import _tune
+from ddg.opt import (
+    GA_METHODS,
+    METHODS,
+    GAConfig,
+    SAConfig,
+    TableCollision,
+    TuneResult,
+    gradient_ascent,
+    simulated_annealing,
+    tune_top,
+)
 from ddg_viz._hands import HandRig, hand
 from ddg_viz.panels._base import Panel
 
+LABELS = tuple(m.upper() for m in METHODS)
 _SERIES = ({"label": "iteration"}, {"label": "EM score", "stroke": "#d62728", "width": 2})
+
+
+def _fields(config_cls) -> list[dataclasses.Field]:
+    return [f for f in dataclasses.fields(config_cls) if f.name != "method"]
 
 
 class TunePanel(Panel):
     key, title = "tune", "Tune"
 
     def build(self) -> None:
+        init = self.s.layout.tune_method.upper()
         self.gui_method = self.gui.add_dropdown(
-            "Method", _tune.METHODS, initial_value=self.s.layout.tune_method
+            "Method", LABELS, initial_value=init if init in LABELS else LABELS[0]
         )
-        self.gui_params = {}
-        with self.gui.add_folder("Parameters (paper defaults)", expand_by_default=False):
-            for f in dataclasses.fields(_tune.TuneParams):
-                v = f.default
-                self.gui_params[f.name] = self.gui.add_number(
-                    f.name, v, step=1 if isinstance(v, int) else None
-                )
+        self.gui_ga = self._params("GA parameters (paper defaults)", GAConfig)
+        self.gui_sa = self._params("SA parameters (paper defaults)", SAConfig)
+        self.gui_seed = self.gui.add_number("SA seed", 0, step=1)
         self.gui_run = self.gui.add_button("Run")
-        self.gui_progress = self.gui.add_progress_bar(0.0, visible=False)
+        self.gui_progress = self.gui.add_progress_bar(0.0, visible=False, animated=True)
         self.gui_plot = self.gui.add_uplot(
             (np.zeros(1), np.full(1, np.nan)),
             _SERIES,
@@ -43,8 +57,10 @@ class TunePanel(Panel):
         self.gui_iter = self.gui.add_slider("Iterate", 0, 1, 1, 0, disabled=True)
         self.gui_sim = self.gui.add_button("Simulate tuned grasp", disabled=True)
         self.gui_result = self.gui.add_markdown("")
-        self.iterates: list = []
+        self.result: TuneResult | None = None
+        self.path_world: np.ndarray | None = None
         self.start: int | None = None
+        self.view_id: int | None = None
         self.outcomes: dict | None = None
         self.rig: HandRig | None = None
         self.worker: threading.Thread | None = None
@@ -54,8 +70,20 @@ class TunePanel(Panel):
 
         @self.gui_iter.on_update
         def _(_e) -> None:
-            if not self._quiet and self.iterates:
+            if not self._quiet and self.path_world is not None:
                 self.show_iterate(int(self.gui_iter.value))
+
+    def _params(self, title: str, config_cls) -> dict:
+        handles = {}
+        with self.gui.add_folder(title, expand_by_default=False):
+            for f in _fields(config_cls):
+                handles[f.name] = self.gui.add_number(
+                    f.name,
+                    f.default,
+                    step=1 if isinstance(f.default, int) else None,
+                    hint=f"the paper's value: {f.default}",
+                )
+        return handles
 
     def _bg(self, fn) -> None:
         if self.worker is not None and self.worker.is_alive():
@@ -64,88 +92,125 @@ class TunePanel(Panel):
         self.worker = threading.Thread(target=lambda: self.s.guard("Tune", fn), daemon=True)
         self.worker.start()
 
-    def params(self) -> _tune.TuneParams:
-        vals = {}
-        for f in dataclasses.fields(_tune.TuneParams):
-            v = self.gui_params[f.name].value
-            vals[f.name] = int(v) if isinstance(f.default, int) else float(v)
-        return _tune.TuneParams(**vals)
+    @property
+    def method(self) -> str:
+        """The selected method as ``ddg.opt`` spells it ("ga1" … "sa3")."""
+        return str(self.gui_method.value).lower()
+
+    def configs(self) -> tuple[GAConfig, SAConfig]:
+        """The panel's GA and SA parameters (ConfigError for an out-of-range value)."""
+
+        def read(config_cls, handles, method):
+            vals = {f.name: type(f.default)(handles[f.name].value) for f in _fields(config_cls)}
+            return config_cls(method=method, **vals)
+
+        ga = read(GAConfig, self.gui_ga, self.method if self.method in GA_METHODS else "ga3")
+        sa = read(SAConfig, self.gui_sa, "sa3" if self.method in GA_METHODS else self.method)
+        return ga, sa
 
     def on_scene(self) -> None:
-        self.iterates, self.outcomes, self.start = [], None, None
+        self.result, self.path_world, self.outcomes, self.start = None, None, None, None
         self.gui_result.content = ""
         self.gui_sim.disabled = True
         if self.rig is not None:
             self.rig.set_visible(False)
 
-    def run(self, animate_s: float = 1.5) -> list:
-        """Tune the EM's top grasp (the paper's start) with the chosen method."""
+    def _scorer(self):
         s = self.s
         if s.candidates is None:
             raise DdgError("open a scene first")
         scorer = s.app.scorer(s.ranking.scorer)
-        if not scorer.is_em:
-            raise DdgError("tuning needs an EM: pick one in the Rank panel (load one with --em)")
-        i = int(s.top(1)[0]) if s.selected is None else s.selected
-        c, b = s.candidates, s.bundle
-
-        def objective(W: np.ndarray) -> np.ndarray:
-            n = len(W)
-            cands = dataclasses.replace(
-                c,
-                waypoints=W,
-                grasp_type=np.full(n, c.grasp_type[i]),
-                likelihood=np.full(n, c.likelihood[i]),
-                gm_rank=np.zeros(n, np.int64),
-                outcome=[None] * n,
-                cause=[None] * n,
-                grasp_id=np.full(n, -1),
-                view_id=np.full(n, c.view_id[i]),
-                stored_em={},
-                proposals=None,
+        if scorer.tunable:
+            return scorer
+        loaded = [n for n in s.app.scorer_names() if s.app.scorer(n).tunable]
+        if loaded:
+            raise DdgError(
+                f"tuning needs an EM checkpoint as objective, and the ranker is "
+                f"{scorer.name!r}: pick one of {', '.join(loaded)} in the Rank panel"
             )
-            return np.asarray(scorer.score(b, cands), np.float64)
+        raise DdgError(
+            f"tuning needs an EM checkpoint as objective, and none is loaded (ranker "
+            f"{scorer.name!r}); start ddg-viz with --em DIR holding a .safetensors checkpoint"
+        )
 
+    def run(self, animate_s: float = 1.5) -> TuneResult:
+        """Tune the selected candidate, or (none selected) the EM's top one on its view via
+        ``ddg.opt.tune_top``, as the paper does; iterates are in that view's camera frame."""
+        s = self.s
+        scorer = self._scorer()
+        ga, sa = self.configs()
+        c, b, h = s.candidates, s.bundle, hand(s.app.hand_name)
+        i = int(s.top(1)[0]) if s.selected is None else s.selected
+        v = int(c.view_id[i])
+        T = b.view(v).T_world_cam
+        feats = scorer.features(b, v)
+        rng = int(self.gui_seed.value)
         self.gui_progress.visible = True
-        self.gui_progress.value = 10.0
+        self.gui_progress.value = 50.0
         try:
-            self.iterates = self._tune(self.gui_method.value, c.waypoints[i], objective)
+            if s.selected is None:
+                sel = np.flatnonzero(c.view_id == v)
+                w_cam = to_camera_frame(c.waypoints[sel], T)
+                res = tune_top(
+                    self.method,
+                    scorer.ranker,
+                    feats,
+                    w_cam,
+                    c.grasp_type[sel],
+                    h,
+                    T,
+                    ga=ga,
+                    sa=sa,
+                    rng=rng,
+                )
+                dist = np.abs(w_cam - res.path[0]).reshape(len(sel), -1).max(axis=1)
+                i = int(sel[np.argmin(dist)])  # the start tune_top chose
+            else:
+                w_cam = to_camera_frame(c.waypoints[i], T)
+                objective = scorer.ranker.objective(feats)
+                n_types = scorer.ranker.config.n_types
+                if self.method in GA_METHODS:
+                    res = gradient_ascent(objective, w_cam, int(c.grasp_type[i]), h, ga, n_types)
+                else:
+                    res = simulated_annealing(
+                        objective,
+                        w_cam,
+                        int(c.grasp_type[i]),
+                        h,
+                        TableCollision(h, T),
+                        sa,
+                        rng,
+                        n_types,
+                    )
         finally:
             self.gui_progress.visible = False
-        self.start = i
-        self.outcomes = None
-        scores = np.array([sc for _, sc in self.iterates])
-        self.gui_plot.data = (np.arange(len(scores), dtype=np.float64), scores)
+        self.result, self.start, self.view_id, self.outcomes = res, i, v, None
+        self.path_world = to_world_frame(res.path, T)
+        self.gui_plot.data = (np.arange(len(res.scores), dtype=np.float64), res.scores)
         with self.quiet():
-            self.gui_iter.max = max(len(self.iterates) - 1, 1)
+            self.gui_iter.max = max(res.n_iterations, 1)
         self.gui_iter.disabled = False
         self.gui_sim.disabled = False
+        extra = ""
+        if res.method not in GA_METHODS:
+            extra = f", {res.rejected_collisions} moves rejected (table)"
+            extra += ", stopped early" if res.stopped_early else ""
         self.gui_result.content = (
-            f"{self.gui_method.value} from candidate {i}: EM {scores[0]:.3f} → {scores[-1]:.3f} "
-            f"in {len(scores) - 1} iterations"
+            f"{res.method.upper()} from candidate {i} (view {v}): EM {res.start_score:.4f} → "
+            f"{res.score:.4f} in {res.n_iterations} iterations{extra}"
         )
-        pause = animate_s / max(len(self.iterates), 1)
-        for k in range(len(self.iterates)):  # the iterates, animated on the hand
+        pause = animate_s / max(len(self.path_world), 1)
+        for k in range(len(self.path_world)):  # the iterates, animated on the hand
             self.show_iterate(k)
             time.sleep(pause)
-        s.events.append(f"tune {self.gui_method.value}")
-        return self.iterates
-
-    def _tune(self, method: str, W0: np.ndarray, objective) -> list:
-        try:
-            from ddg.opt import tune as opt_tune  # type: ignore[attr-defined]
-        except ImportError:
-            opt_tune = None
-        if opt_tune is not None:
-            return opt_tune(method, W0, objective, hand(self.s.app.hand_name), self.params())
-        return _tune.tune(method, W0, objective, hand(self.s.app.hand_name), self.params())
+        s.events.append(f"tune {res.method.upper()}")
+        return res
 
     def show_iterate(self, k: int) -> None:
         if self.rig is None:
             self.rig = HandRig(self.scene, "/tune/hand", self.s.app.hand_name, color=(230, 120, 60))
         self.rig.set_visible(True)
-        W = self.iterates[k][0]
-        self.rig.pose(W[-1])
+        self.rig.pose(self.path_world[k][-1])
         with self.quiet():
             self.gui_iter.value = k
 
@@ -153,22 +218,22 @@ class TunePanel(Panel):
         """Simulate the original and the tuned grasp: predicted vs actual, side by side."""
         from ddg.sim import simulate
 
-        if not self.iterates:
+        if self.result is None:
             raise DdgError("run a tuning first")
-        c, i = self.s.candidates, self.start
+        b, c, i = self.s.bundle, self.s.candidates, self.start
         orig = c.outcome[i]
         if orig is None:
-            orig = simulate(self.s.bundle.scene, c.waypoints[i]).outcome
-        tuned = simulate(self.s.bundle.scene, self.iterates[-1][0])
-        s0, s1 = self.iterates[0][1], self.iterates[-1][1]
-        self.outcomes = {"original": orig, "tuned": tuned.outcome, "em": (s0, s1)}
-        warn = (
-            " — **predicted up, actual down**"
-            if s1 > s0 and orig == "success" != tuned.outcome
-            else ""
-        )
+            orig = simulate(b.scene, c.waypoints[i]).outcome
+        tuned_world = to_world_frame(self.result.waypoints, b.view(self.view_id).T_world_cam)
+        tuned = simulate(b.scene, tuned_world).outcome
+        s0, s1 = self.result.start_score, self.result.score
+        self.outcomes = {"original": orig, "tuned": tuned, "em": (s0, s1)}
+        warn = ""
+        if s1 > s0 and orig == "success" and tuned != "success":
+            warn = " — **predicted up, actual down**"
         self.gui_result.content = (
             "| | EM predicted | simulated |\n|---|---|---|\n"
-            f"| original | {s0:.3f} | {orig} |\n| tuned | {s1:.3f} | {tuned.outcome} |\n{warn}"
+            f"| original | {s0:.4f} | {orig} |\n| tuned | {s1:.4f} | {tuned} |\n{warn}"
         )
+        self.s.events.append("simulate tuned")
         return self.outcomes
