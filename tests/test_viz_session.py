@@ -278,3 +278,13 @@ def test_shipped_layouts_load(name):
 def test_only_loopback_counts_as_loopback():
     assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
     assert not is_loopback("0.0.0.0")
+
+
+def test_record_writes_the_scene_on_screen(bundled_app, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    s = bundled_app.session_for_test()
+    s.open_scene(s.panels["browse"].scene_ids[0])
+    s.panels["record"].gui_path.value = "../../escape.rrd"
+    out = s.panels["record"].record()
+    assert out == tmp_path / "escape.rrd"  # the browser names a file, never a path
+    assert out.stat().st_size > 100_000

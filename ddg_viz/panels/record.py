@@ -1,4 +1,5 @@
-"""Record: write a .rrd of what is on screen, through ``ddg.record`` once that exists."""
+"""Record: write a .rrd of what is on screen (the scene, its view, the top-k candidates shown and
+their trials) through ``ddg.record``, laid out by the rerun blueprint in ``layouts/``."""
 
 from __future__ import annotations
 
@@ -17,12 +18,8 @@ class RecordPanel(Panel):
         self.gui_record.on_click(lambda _e: self.s.guard("Record", self.record))
 
     def record(self) -> Path:
-        try:
-            from ddg.record import record_scene  # type: ignore[import-not-found]
-        except ImportError as exc:
-            raise DdgError(
-                "recording needs ddg.record (the rerun issue), not in this build"
-            ) from exc
+        from ddg.record import record_scene
+
         s = self.s
         if s.bundle is None:
             raise DdgError("open a scene first")
@@ -30,6 +27,9 @@ class RecordPanel(Panel):
         if not name.endswith(".rrd"):
             raise DdgError(f"{name!r} must end in .rrd")
         out = Path.cwd() / name
-        record_scene(out, s.app.require_dataset(), s.bundle.scene_id, view_id=s.view_id)
-        s.notify("Record", f"wrote {out}")
+        summary = record_scene(out, s.app.require_dataset(), s.bundle.scene_id,
+                               grasps=f"top:{int(s.layout.top_k)}", view_id=s.view_id)  # fmt: skip
+        s.notify("Record", f"wrote {out} ({summary.n_candidates} candidates, {summary.n_trials} "
+                           "trials)")  # fmt: skip
+        s.events.append(f"record {out.name}")
         return out
