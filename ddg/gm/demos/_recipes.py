@@ -72,16 +72,7 @@ def power(s: Setup) -> GraspPlan:
     h = s.hand
     radius = 0.5 * float(max(s.size[0], s.size[1]))
     w = power_grasp_for_cylinder(h, s.axis_xy, radius, float(s.size[2]))
-    R = quat_to_matrix(w[-1, 3:7])
-    return GraspPlan(
-        position=w[-1, :3],
-        R=R,
-        q_pre=h.lower,
-        q_to=finger_config(h, "fist"),
-        fingers=("thumb", "fore", "middle", "ring", "little"),
-        direction=R[:, 0],
-        notes=f"side power grasp of a cylinder of radius {radius:.3f} m",
-    )
+    return _fist_wrap(h, w, f"side power grasp of a cylinder of radius {radius:.3f} m")
 
 
 def _finger_points(h: Hand, q: np.ndarray, finger: str) -> np.ndarray:
@@ -213,15 +204,8 @@ def power_tube(s: Setup) -> GraspPlan:
     w = power_grasp_for_cylinder(
         h, centre, radius, top, grip_height=top - 0.075, depth_fraction=0.9, gap=0.004
     )
-    R = quat_to_matrix(w[-1, 3:7])
-    return GraspPlan(
-        position=w[-1, :3],
-        R=R,
-        q_pre=h.lower,
-        q_to=finger_config(h, "fist"),
-        fingers=("thumb", "fore", "middle", "ring", "little"),
-        direction=R[:, 0],
-        notes=f"wrap of an upright handle, radius {radius * 1000:.0f} mm, 75 mm below its top",
+    return _fist_wrap(
+        h, w, f"wrap of an upright handle, radius {radius * 1000:.0f} mm, 75 mm below its top"
     )
 
 
@@ -358,3 +342,18 @@ RECIPES = {
     "tripod": tripod,
 }
 """Grasp type name -> recipe."""
+
+
+def _fist_wrap(h, waypoints: np.ndarray, notes: str) -> GraspPlan:
+    """A wrap with all five fingers, from the open hand to a fist, at the last waypoint's pose
+    (approach along the palm normal)."""
+    R = quat_to_matrix(waypoints[-1, 3:7])
+    return GraspPlan(
+        position=waypoints[-1, :3],
+        R=R,
+        q_pre=h.lower,
+        q_to=finger_config(h, "fist"),
+        fingers=("thumb", "fore", "middle", "ring", "little"),
+        direction=R[:, 0],
+        notes=notes,
+    )
