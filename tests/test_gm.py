@@ -274,3 +274,14 @@ def test_top_proposal_lifts_the_can_in_the_simulator(proposals, demo):
         model_for_scene(Scene.from_dict(demo.scene)), proposals.waypoints[proposals.best()[0]]
     )
     assert result.outcome == "success", result.cause
+
+
+def test_concurrent_saves_of_one_model_never_clash(tmp_path, model):
+    """Workers that learn the shipped GM at once all write its cache file; none may fail."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    path = tmp_path / "gm1.npz"
+    with ThreadPoolExecutor(4) as ex:
+        list(ex.map(lambda _: GM1([model]).save(path), range(8)))
+    assert GM1.load(path).models[0].name == model.name
+    assert [p.name for p in tmp_path.iterdir()] == ["gm1.npz"]  # no temp file left behind

@@ -118,17 +118,19 @@ class Demonstration:
             "scene": self.scene,
             "notes": self.notes,
         }
-        tmp = path.with_suffix(".tmp.npz")
-        np.savez_compressed(
-            tmp,
-            waypoints=np.asarray(self.waypoints, dtype=np.float64),
-            pregrasp_config=np.asarray(self.pregrasp_config, dtype=np.float64),
-            cloud=np.asarray(self.cloud, dtype=np.float32),
-            viewpoints=np.asarray(self.viewpoints, dtype=np.float64),
-            view_index=np.asarray(self.view_index, dtype=np.int16),
-            meta=np.array(json.dumps(meta)),
+        from ddg.gm._model import _save_npz
+
+        _save_npz(
+            path,
+            {
+                "waypoints": np.asarray(self.waypoints, dtype=np.float64),
+                "pregrasp_config": np.asarray(self.pregrasp_config, dtype=np.float64),
+                "cloud": np.asarray(self.cloud, dtype=np.float32),
+                "viewpoints": np.asarray(self.viewpoints, dtype=np.float64),
+                "view_index": np.asarray(self.view_index, dtype=np.int16),
+                "meta": np.array(json.dumps(meta)),
+            },
         )
-        tmp.replace(path)
         return path
 
     @classmethod
