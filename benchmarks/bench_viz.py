@@ -80,6 +80,37 @@ def bench_scene(n_scenes: int = 4) -> dict:
             app.stop()
 
 
+def bench_demo(data: Path, em: Path, n_scenes: int = 8) -> dict:
+    """The same scene-open and re-rank figures on a real store (default: the bundled demo data,
+    20 views and 100 GM1 candidates per scene) with a real checkpoint (default: the shipped EM).
+    Each scene is opened cold (bundle cache emptied) under GM ranking, then re-ranked by the EM
+    (cold: one image pass per view the candidates use), then again (warm)."""
+    from ddg.data import Dataset
+
+    with Dataset.open(data) as ds:
+        ids = ds.scenes(columns=["scene_id"]).column("scene_id").to_pylist()[:n_scenes]
+    app = App(data, em, "browse", port=_port())
+    try:
+        s = app.session_for_test()
+        name = next(n for n in app.scorer_names() if n != "GM likelihood")
+        out = {"open": [], "em_cold": [], "em_warm": []}
+        for sid in ids:
+            app.bundles = type(app.bundles)()
+            s.rerank("GM likelihood")
+            for kind in ("open", "em_cold", "em_warm"):
+                t = time.perf_counter()
+                s.open_scene(sid) if kind == "open" else s.rerank(name)
+                app.server.flush()
+                out[kind].append(time.perf_counter() - t)
+        return {
+            "demo_scene_open_s": max(out["open"]),
+            "demo_rerank_em_cold_s": max(out["em_cold"]),
+            "demo_rerank_em_warm_s": max(out["em_warm"]),
+        }
+    finally:
+        app.stop()
+
+
 def bench_browse(store: Path) -> dict:
     app = App(store, None, "browse", port=_port())
     try:
@@ -103,8 +134,12 @@ def bench_browse(store: Path) -> dict:
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--store", default="out/bench_store", help="the 2.4M-row benchmark store")
+    p.add_argument("--data", default="data/demo", help="a real store for the demo figures")
+    p.add_argument("--em", default="ddg/em/checkpoints", help="checkpoint file or directory")
     a = p.parse_args()
     out = bench_scene()
+    if Path(a.data).is_dir():
+        out.update(bench_demo(Path(a.data), Path(a.em)))
     if Path(a.store).is_dir():
         out.update(bench_browse(Path(a.store)))
     for k, v in out.items():

@@ -12,6 +12,7 @@ from typing import Annotated, Union
 import tyro
 
 from ddg._commands.demo import Demo
+from ddg._commands.eval_em import EvalEm
 from ddg._commands.eval_gm import EvalGm
 from ddg._commands.generate import Generate
 from ddg._commands.objects import Objects
@@ -27,6 +28,7 @@ __all__ = ["main"]
 
 Command = Union[  # noqa: UP007 (tyro reads the Annotated members of a typing.Union)
     Annotated[Demo, tyro.conf.subcommand("demo")],
+    Annotated[EvalEm, tyro.conf.subcommand("eval-em")],
     Annotated[EvalGm, tyro.conf.subcommand("eval-gm")],
     Annotated[Generate, tyro.conf.subcommand("generate")],
     Annotated[Objects, tyro.conf.subcommand("objects")],

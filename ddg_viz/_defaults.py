@@ -10,10 +10,7 @@ DEMO_DATA = REPO_ROOT / "data" / "demo"
 """The bundled demo store (``ddg-viz`` with no ``--data``)."""
 
 EM_CHECKPOINTS = REPO_ROOT / "ddg" / "em" / "checkpoints"
-"""Directory searched for shipped EM checkpoints (``ddg-viz`` with no ``--em``)."""
-
-CHECKPOINT_SUFFIXES = (".safetensors",)
-"""EM checkpoint weights files (each with a ``.json`` sidecar, as ``ddg.em.save_checkpoint``)."""
+"""Shipped EM checkpoints (``ddg-viz`` with no ``--em``; the same as ddg.em.SHIPPED_DIR)."""
 
 LAYOUTS = REPO_ROOT / "layouts"
 DEFAULT_LAYOUT = "browse"

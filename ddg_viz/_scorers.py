@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 
 from ddg.errors import DdgError
-from ddg_viz._defaults import CHECKPOINT_SUFFIXES
 
 GM_LIKELIHOOD = "GM likelihood"
 FEATURE_CACHE = 160
@@ -71,18 +70,6 @@ def stored_em(column: str) -> Scorer:
         return v
 
     return Scorer(f"{column} (stored)", score)
-
-
-def find_checkpoints(where: Path | None) -> list[Path]:
-    """EM checkpoint files at ``where`` (a file, or a directory searched one level deep)."""
-    if where is None:
-        return []
-    where = Path(where)
-    if where.is_file():
-        return [where]
-    if not where.is_dir():
-        return []
-    return sorted(p for p in where.iterdir() if p.suffix in CHECKPOINT_SUFFIXES and p.is_file())
 
 
 def load_checkpoint_scorer(path: Path, hand: str) -> Scorer:

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ddg.errors import DdgError
-from ddg_viz import _ranking
+from ddg.eval import order, ranks
 from ddg_viz._layout import Layout
 from ddg_viz._scene_data import Candidates, SceneBundle
 from ddg_viz._scorers import GM_LIKELIHOOD
@@ -151,8 +151,8 @@ class Session:
             self.ranking = Ranking(
                 scorer=scorer_name,
                 scores=scores,
-                em_rank=_ranking.ranks(scores),
-                gm_rank=_ranking.ranks(c.likelihood),
+                em_rank=ranks(scores),
+                gm_rank=ranks(c.likelihood),
                 history=[*self.ranking.history, scorer_name],
             )
             self.events.append(f"rank {scorer_name}")
@@ -166,7 +166,7 @@ class Session:
         if self.candidates is None or self.ranking.scores is None:
             return np.zeros(0, np.int64)
         k = self.layout.top_k if k is None else k
-        return _ranking.order(self.ranking.scores)[:k]
+        return order(self.ranking.scores)[:k]
 
     def select_candidate(self, i: int) -> None:
         with self.lock:

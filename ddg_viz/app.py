@@ -13,6 +13,7 @@ import threading
 import time
 from pathlib import Path
 
+from ddg.em import find_checkpoints
 from ddg.errors import ConfigError, DdgError
 from ddg_viz import _defaults as D
 from ddg_viz._layout import Layout, available, load_layout
@@ -20,7 +21,6 @@ from ddg_viz._scene_data import BundleCache
 from ddg_viz._scorers import (
     GM_LIKELIHOOD,
     Scorer,
-    find_checkpoints,
     gm_likelihood,
     load_checkpoint_scorer,
     stored_em,

@@ -24,11 +24,16 @@ from ddg.em._inputs import (
 from ddg.em._models import EM1, EM2, EM3, EvaluativeModel, build_model
 from ddg.em._ranker import EMRanker, ViewFeatures
 from ddg.em._sampling import BALANCE_MODES, SamplingPolicy
+from ddg.em._shipped import CHECKPOINT_SUFFIXES, SHIPPED_DIR, find_checkpoints, shipped_checkpoint
 from ddg.em._sources import OUTCOMES, ArraySource, SampleTags, as_source
 from ddg.em._synthetic import synthetic_source
 from ddg.em._train import EpochRecord, TrainResult, fit_input_norm, train_em
 
 __all__ = [
+    "CHECKPOINT_SUFFIXES",
+    "SHIPPED_DIR",
+    "find_checkpoints",
+    "shipped_checkpoint",
     "ARCHS",
     "BALANCE_MODES",
     "CHECKPOINT_FORMAT",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -29,6 +30,8 @@ class ViewFeatures:
 class EMRanker:
     """Scores many grasps on one view with one image pass (the model is put in eval mode).
 
+    Safe to share between threads: the one-view feature cache is guarded by a lock.
+
     Args:
         model: a trained EM.
         config: its config (default ``model.config``).
@@ -52,10 +55,12 @@ class EMRanker:
         self.model = model.to(self.device).eval()
         self.batch_size = batch_size
         self._cache: ViewFeatures | None = None
+        self._lock = threading.Lock()
 
     def clear_cache(self) -> None:
         """Forget the cached view features."""
-        self._cache = None
+        with self._lock:
+            self._cache = None
 
     @torch.no_grad()
     def image_features(self, image) -> ViewFeatures | list[ViewFeatures]:
@@ -66,9 +71,10 @@ class EMRanker:
             f = self.model.image_features(x.to(self.device))
             return [ViewFeatures(f[i : i + 1], "") for i in range(len(f))]
         key = hashlib.sha1(x.numpy().tobytes()).hexdigest()
-        if self._cache is None or self._cache.key != key:
-            self._cache = ViewFeatures(self.model.image_features(x.to(self.device)), key)
-        return self._cache
+        with self._lock:  # threads sharing a ranker (viewer pages) must not swap its cache
+            if self._cache is None or self._cache.key != key:
+                self._cache = ViewFeatures(self.model.image_features(x.to(self.device)), key)
+            return self._cache
 
     def _features(self, view) -> torch.Tensor:
         return (view if isinstance(view, ViewFeatures) else self.image_features(view)).tensor

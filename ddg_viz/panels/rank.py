@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ddg_viz import _ranking
+from ddg.eval import order, scene_curves, set_curves
 from ddg_viz.panels._base import Panel
 
 K_MAX = 10
@@ -68,8 +68,8 @@ class RankPanel(Panel):
         with self.quiet():
             if r.scorer in self.gui_scorer.options:
                 self.gui_scorer.value = r.scorer
-        gm_order = _ranking.order(c.likelihood)[:K_MAX]
-        em_order = _ranking.order(r.scores)[:K_MAX]
+        gm_order = order(c.likelihood)[:K_MAX]
+        em_order = order(r.scores)[:K_MAX]
         rows = [
             "| # | GM order | outcome | " + r.scorer + " order | outcome |",
             "|---|---|---|---|---|",
@@ -80,7 +80,7 @@ class RankPanel(Panel):
                 f"{b} {c.type_name(b)} | {c.outcome[b] or '?'} |"
             )
         self.gui_orders.content = "\n".join(rows)
-        self.curves = _ranking.scene_curves(c.success, r.scores, c.likelihood, K_MAX)
+        self.curves = scene_curves(c.success, r.scores, c.likelihood, K_MAX)
         x = np.arange(1, K_MAX + 1, dtype=np.float64)
         self.gui_scene_plot.data = (x, self.curves["GM"], self.curves["EM"], self.curves["optimal"])
 
@@ -103,7 +103,7 @@ class RankPanel(Panel):
         cond = where_sql(self.s.panels["browse"].where(), ds.query.columns("grasps"))
         name = self.s.ranking.scorer
         col = name.split(" ")[0].lower() if name.endswith("(stored)") else None
-        self.set_curves = _ranking.set_curves(ds, cond, col, K_MAX)
+        self.set_curves = set_curves(ds, cond, col, K_MAX)
         x = np.arange(1, K_MAX + 1, dtype=np.float64)
         em = self.set_curves.get("EM", np.full(K_MAX, np.nan))
         self.gui_set_plot.data = (x, self.set_curves["GM"], em, self.set_curves["optimal"])

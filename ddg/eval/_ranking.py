@@ -1,4 +1,4 @@
-"""Rank statistics for the Rank panel (should move to ``ddg.eval`` once that has them).
+"""Rank statistics: orders, ranks, precision@k and success-vs-rank curves (GM, EM, optimal).
 
 ``success`` arrays are 1 for a success, 0 otherwise, NaN when unknown (live proposals).
 """
