@@ -11,7 +11,13 @@ from ddg.sim._many import TrialJob, load_grasps, simulate_from_file, simulate_ma
 from ddg.sim._path import interpolate_path
 from ddg.sim._recipe import ObjectRecipe, resolve_target
 from ddg.sim._recording import TrialRecording
-from ddg.sim._scripted import palm_extents, power_grasp_for_cylinder, straight_approach
+from ddg.sim._scripted import (
+    palm_extents,
+    pinch_config,
+    pinch_grasp_for_plate,
+    power_grasp_for_cylinder,
+    straight_approach,
+)
 from ddg.sim._trial import TrialHook, TrialResult, simulate
 
 __all__ = [
@@ -33,6 +39,8 @@ __all__ = [
     "load_grasps",
     "model_for_scene",
     "palm_extents",
+    "pinch_config",
+    "pinch_grasp_for_plate",
     "power_grasp_for_cylinder",
     "resolve_target",
     "simulate",

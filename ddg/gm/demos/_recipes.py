@@ -3,8 +3,11 @@
 Each recipe reads the placed object (its world mesh, bounding box and object-frame axes) and
 returns a :class:`~ddg.gm.demos._plan.GraspPlan`. Nothing is tuned to one random scene: poses
 follow from the object's size and orientation, the closing stops where the fingers touch.
-dlr2 wrist frame: x palm normal, y thumb side, z fingers; the thumb closes across the palm
-(towards -y) near the palm's base, the fingers curl towards +x.
+dlr2 wrist frame: x palm normal, y thumb side, z fingers; the fingers curl towards +x. The
+opposable thumb is mounted at the palm's base on the thumb side: open it points out of the palm
+(+x), closing swings it up towards the fingers, so its tip meets the curled forefinger's pad in
+front of the palm (the pinch family, :func:`ddg.sim.pinch_config`) and in a wrap it closes on
+the object from the side opposite the fingers.
 """
 
 from __future__ import annotations
@@ -14,12 +17,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ddg.geometry import matrix_to_quat, quat_to_matrix
-from ddg.gm.demos._contact import ObjectDistance, link_distances, link_points
+from ddg.geometry import quat_to_matrix
+from ddg.gm.demos._contact import link_points
 from ddg.gm.demos._plan import GraspPlan, finger_config
 from ddg.gm.demos._poses import link_point, rotation_from_axes, unit, wrist_position
 from ddg.hands import fk
-from ddg.sim import power_grasp_for_cylinder
+from ddg.sim import pinch_config, power_grasp_for_cylinder
 
 if TYPE_CHECKING:
     import trimesh
@@ -31,8 +34,6 @@ if TYPE_CHECKING:
 __all__ = ["RECIPES", "Setup"]
 
 _Z = np.array([0.0, 0.0, 1.0])
-_PAD = 0.0095
-"""Radius of a distal (pad) capsule, m."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -67,8 +68,9 @@ class Setup:
 
 def power(s: Setup) -> GraspPlan:
     """Power: side power grasp of an upright can. The palm faces the can's axis, the fingers
-    wrap around it in horizontal planes, the thumb closes over its upper part; all five close
-    from the open hand until they touch."""
+    wrap around it in horizontal planes, the opposable thumb (open along the palm normal,
+    beside the can) wraps it from the other side; all five close from the open hand until
+    they touch."""
     h = s.hand
     radius = 0.5 * float(max(s.size[0], s.size[1]))
     w = power_grasp_for_cylinder(h, s.axis_xy, radius, float(s.size[2]))
@@ -84,49 +86,54 @@ def _finger_points(h: Hand, q: np.ndarray, finger: str) -> np.ndarray:
     )
 
 
-def _fist_pinch(
+def _plate_pinch(
     s: Setup,
-    n: np.ndarray,
-    f: np.ndarray,
-    centre: np.ndarray,
+    grip: np.ndarray,
+    out: np.ndarray,
     th: float,
-    fingers: tuple[str, ...],
+    support: tuple[str, ...],
     what: str,
+    tilt: float = 0.0,
 ) -> GraspPlan:
-    """A plate-like part pinched between the curled fingertips and the thumb lying under them.
+    """A thin wall pinched between the thumb's tip (outside) and the forefinger's distal pad
+    (inside), from above, by the opposable thumb (:func:`ddg.sim.pinch_config`).
 
-    The dlr2's fingertips, fully curled, come down 17 mm from its thumb laid across the palm's
-    base (thumb at its lower ABD limit, so the fingers' push is held by the joint limit, not
-    the soft ABD actuator): a wall up to ~15 mm thick fits between them, 6.5 cm out along the
-    palm normal. ``n``, ``f``: world palm normal and finger direction (the wall's thickness
-    runs along the fingers); ``centre``: (3,) the wall's mid-point to pinch, m.
+    ``grip``: (3,) world mid-wall point to pinch; ``out``: (3,) the wall's outward normal (the
+    thumb's side); ``th``: wall thickness, m. The forefinger's tip points down the wall, the
+    palm faces the wall's free edge (rim) from above; ``tilt`` (rad) swings the hand about the
+    pinch line towards coming from the inside. ``support`` fingers (e.g. the middle finger)
+    close onto the inside of the wall beside the forefinger; the rest stay curled.
     """
     h = s.hand
-    R = rotation_from_axes(h, n, f)
-    thumb = (-0.2618, 1.0, 0.6, 0.6)
-    closed = {g: (0.0, 1.5708, 1.0, 1.0) for g in fingers}
-    q_to = finger_config(h, "fist", thumb=thumb, **closed)
-    opened = {g: (0.0, 0.5, 0.2, 0.2) for g in fingers}
-    q_pre = finger_config(h, "fist", thumb=(-0.2618, 0.2, 0.1, 0.1), **opened)
-    x_pad = 0.065
-    y = float(np.mean([link_point(h, q_to, g + "_proximal")[1] for g in fingers]))
-    p = _finger_points(h, q_to, "thumb")
-    z_thumb = float(p[np.abs(p[:, 0] - x_pad) < 0.01, 2].max())
-    grip = np.array([x_pad, y, z_thumb + 0.5 * th + 0.001])
-    position = wrist_position(R, grip, centre)
-    # A flared or sloped wall can reach into the thumb: back the hand off along the fingers.
-    thumb_links = [i for i, g in enumerate(h.link_finger) if g == "thumb"]
-    w = np.r_[position, matrix_to_quat(R), q_to]
-    d = link_distances(h, w, ObjectDistance(s.mesh), thumb_links)
-    position = position - R[:, 2] * max(0.0, 0.002 - float(d.min()))
+    q, c, n_w, v_w = pinch_config(h, th)
+    n = unit(out)
+    down = unit(-_Z + n * (n @ _Z))
+    # Tilt: rotate the wrist about the pinch normal (the contact stays put).
+    k = np.cross(n, down)
+    down = np.cos(tilt) * down + np.sin(tilt) * k
+    R = np.stack([n, down, np.cross(n, down)], 1) @ np.stack([n_w, v_w, np.cross(n_w, v_w)], 1).T
+    position = grip - R @ (c + 0.003 * h.thumb_direction)
+    names = list(h.joint_names)
+    q_to, q_pre = q.copy(), q.copy()
+    fore = [names.index(f"fore_{j}") for j in ("ABD", "IN", "OUT", "TIP")]
+    for f in support:
+        idx = [names.index(f"{f}_{j}") for j in ("ABD", "IN", "OUT", "TIP")]
+        q_to[idx] = np.clip(q[fore] + [0.0, 0.3, 0.4, 0.4], h.lower[idx], h.upper[idx])
+        q_pre[idx] = np.clip(q[fore] - [0.0, 0.5, 0.0, 0.0], h.lower[idx], h.upper[idx])
+    for f, opening in (("thumb", 0.03), ("fore", 0.3)):
+        i = names.index(f"{f}_IN")
+        q_pre[i] = max(h.lower[i], q[i] - opening)
     return GraspPlan(
         position=position,
         R=R,
         q_pre=q_pre,
         q_to=q_to,
-        fingers=fingers,
-        direction=R[:, 0],
-        notes=f"thumb under, {'+'.join(fingers)} over {what} ({th * 1000:.0f} mm thick)",
+        fingers=("thumb", "fore", *support),
+        direction=down,
+        notes=(
+            f"thumb tip outside, {'+'.join(('fore', *support))} inside {what} "
+            f"({th * 1000:.1f} mm thick)"
+        ),
     )
 
 
@@ -137,10 +144,15 @@ def _wall(s: Setup, depth: float, azimuth: float = 0.0, from_bottom: bool = Fals
     lo, hi = (float(z) for z in s.obj.mesh.bounds[:, 2])
     z = lo + depth / s.scene.scale if from_bottom else hi - depth / s.scene.scale
     ring = s.obj.mesh.section(plane_origin=[0.0, 0.0, z], plane_normal=[0.0, 0.0, 1.0]).vertices
+    d_obj = np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
+    # Only the section's points towards the azimuth: a cup's handle elsewhere is not its wall.
     r = np.hypot(ring[:, 0], ring[:, 1])
+    ring, r = (
+        ring[ring[:, :2] @ d_obj[:2] > np.cos(np.radians(15.0)) * r],
+        r[ring[:, :2] @ d_obj[:2] > np.cos(np.radians(15.0)) * r],
+    )
     r_out = float(r.max())
     r_in = float(r[r > 0.5 * r_out].min())
-    d_obj = np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
     mid = d_obj * 0.5 * (r_in + r_out) + np.array([0.0, 0.0, z])
     return _to_world(s, mid), s.R_obj @ d_obj, s.scene.scale * (r_out - r_in)
 
@@ -154,49 +166,53 @@ def _tilted(out: np.ndarray, tilt: float) -> tuple[np.ndarray, np.ndarray]:
     return unit(c * n0 + sn * f0), unit(c * f0 - sn * n0)
 
 
-def _vessel_pinch(s, depth, tilt_deg, fingers, what, from_bottom=False) -> GraspPlan:
-    """:func:`_fist_pinch` of a revolved vessel's wall (see :func:`_wall`, :func:`_tilted`)."""
-    centre, out, th = _wall(s, depth, from_bottom=from_bottom)
-    n, f = _tilted(out, np.radians(tilt_deg))
-    return _fist_pinch(s, n, f, centre, th, fingers, what)
+def _vessel_pinch(s, depth, tilt_deg, support, what, from_bottom=False) -> GraspPlan:
+    """:func:`_plate_pinch` of a revolved vessel's wall (see :func:`_wall`)."""
+    # The side where the wall is thinnest: away from a handle or spout.
+    walls = [_wall(s, depth, a, from_bottom) for a in np.radians(np.arange(0.0, 360.0, 45.0))]
+    centre, out, th = min(walls, key=lambda w: w[2])
+    return _plate_pinch(s, centre, out, th, support, what, np.radians(tilt_deg))
 
 
 _FOUR = ("fore", "middle", "ring", "little")
 
 
 def rim(s: Setup, depth: float = 0.012, tilt: float = 0.0) -> GraspPlan:
-    """Rim: from above over a cup's rim: palm down, the four fingers reach over the rim and
-    curl down inside the cup, pinching its wall (12 mm below the rim) against the thumb,
-    which lies along the outside of the wall under the palm."""
-    return _vessel_pinch(s, depth, tilt, _FOUR, "a cup's rim wall, from above")
+    """Rim: from above over a cup's rim: palm down, the fingers reach over the rim into the
+    cup, the forefinger's pad pinching its wall (12 mm below the rim) against the thumb's tip
+    outside; middle, ring and little finger curl down inside the cup against the wall as
+    far as they reach."""
+    return _vessel_pinch(s, depth, tilt, _FOUR[1:], "a cup's rim wall, from above")
 
 
 def rim_side(s: Setup, depth: float = 0.015, tilt: float = 50.0) -> GraspPlan:
-    """Rim side: a bowl's rim from the side: the hand tilted 50 degrees from palm-down towards
-    the bowl, the forefinger, middle and ring finger inside the bowl pressing its wall out
-    against the thumb outside (little finger curled)."""
-    fingers = ("fore", "middle", "ring")
-    return _vessel_pinch(s, depth, tilt, fingers, "a bowl's rim wall, from the side")
+    """Rim side: a bowl's rim from the side: the thumb-forefinger pinch of its wall 15 mm
+    below the rim, with the hand rolled 50 degrees about the pinch line so it comes along the
+    rim from the side (the fingers point diagonally down the wall); middle and ring finger
+    press the wall from inside beside the forefinger (little finger curled)."""
+    return _vessel_pinch(s, depth, tilt, ("middle", "ring"), "a bowl's rim wall, from the side")
 
 
 def pinch(s: Setup, depth: float = 0.012, tilt: float = 0.0) -> GraspPlan:
     """Pinch: thumb and forefinger alone pinch a thin part: a teacup's wall 12 mm under its
-    rim, from above, the forefinger tip inside, the thumb outside under the palm; the other
-    three fingers stay curled out of the way."""
-    return _vessel_pinch(s, depth, tilt, ("fore",), "a thin wall")
+    rim (on the side away from its handle), from above, the forefinger's distal pad inside,
+    the opposable thumb's tip outside; the other three fingers stay curled out of the way."""
+    return _vessel_pinch(s, depth, tilt, (), "a thin wall")
 
 
 def pinch_support(s: Setup, depth: float = 0.012, tilt: float = 0.0) -> GraspPlan:
-    """Pinch support: a pinch with a supporting finger: the forefinger and the thumb pinch a
-    teacup's thin wall under its rim, from above, and the middle finger beside the forefinger
-    presses the wall too, backing the pinch up; ring and little finger curled."""
-    return _vessel_pinch(s, depth, tilt, ("fore", "middle"), "a thin wall, supported")
+    """Pinch support: a pinch with a supporting finger: the forefinger's pad and the thumb's
+    tip pinch a teacup's thin wall under its rim, from above, and the middle finger beside
+    the forefinger presses the wall too, backing the pinch up; ring and little finger
+    curled."""
+    return _vessel_pinch(s, depth, tilt, ("middle",), "a thin wall, supported")
 
 
 def power_tube(s: Setup) -> GraspPlan:
     """Power tube: all fingers wrap a thin upright tube: the top of a spatula's handle in its
     stand, gripped like a stick (palm facing the handle, fingers curling round it in
-    horizontal planes, the thumb closing over them); the handle's thickness sets the radius."""
+    horizontal planes, the opposable thumb closing on it from the other side); the handle's
+    thickness sets the radius."""
     h = s.hand
     radius = 0.5 * float(np.hypot(s.size[0] * 0.35, s.size[1]))
     top = s.bounds[1, 2]
@@ -209,31 +225,37 @@ def power_tube(s: Setup) -> GraspPlan:
     )
 
 
-def tripod(s: Setup) -> GraspPlan:
+def tripod(s: Setup, depth: float = 0.02, clearance: float = 0.004) -> GraspPlan:
     """Tripod: thumb, forefinger and middle finger close round the top of a salt shaker (its
     cap) from above, the palm down just over it; ring and little finger stay curled. The
-    cap's centre, 20 mm below the top, sits under the palm between the three fingertips."""
+    cap's centre, ``depth`` m below the top, sits between the forefinger and middle finger
+    (which curl down on its far side) and the opposable thumb, open under the palm's base
+    ``clearance`` m from the cap, which swings up onto its near side."""
     h = s.hand
-    depth = 0.02
     n = -_Z
     R = rotation_from_axes(h, n, s.R_obj[:, 0])
-    centre_w = np.array([0.015 + 0.008 + depth, 0.022, 0.07])
+    fore_y = link_point(h, h.lower, "fore_proximal")[1]
+    middle_y = link_point(h, h.lower, "middle_proximal")[1]
+    thumb = _finger_points(h, finger_config(h, "open"), "thumb")
+    radius = 0.5 * float(max(s.size[0], s.size[1]))
+    z_c = float(thumb[:, 2].max()) + clearance + radius
+    centre_w = np.array([0.015 + 0.008 + depth, 0.5 * (fore_y + middle_y), z_c])
     centre = np.r_[s.bounds.mean(0)[:2], s.bounds[1, 2] - depth]
     three = ("thumb", "fore", "middle")
-    q_to = finger_config(
-        h, "fist", thumb=(0.2618, 1.5708, 1.0, 1.0), fore=(0.0, 1.5708, 1.2, 1.2),
-        middle=(0.0, 1.5708, 1.2, 1.2),
-    )  # fmt: skip
-    q_pre = finger_config(h, "fist", thumb=(0.2618, 0.2, 0.1, 0.1), fore=(0.0, 0.2, 0.1, 0.1),
-                          middle=(0.0, 0.2, 0.1, 0.1))  # fmt: skip
     return GraspPlan(
         position=wrist_position(R, centre_w, centre),
         R=R,
-        q_pre=q_pre,
-        q_to=q_to,
+        q_pre=finger_config(
+            h,
+            "fist",
+            thumb=tuple(h.lower[:4]),
+            fore=(0.0, 0.2, 0.1, 0.1),
+            middle=(0.0, 0.2, 0.1, 0.1),
+        ),  # fmt: skip
+        q_to=finger_config(h, "fist"),
         fingers=three,
         direction=n,
-        notes=f"three-finger grasp of a {s.size[0] * 1000:.0f} mm wide top from above",
+        notes=f"three-finger grasp of a {radius * 2000:.0f} mm wide top from above",
     )
 
 
@@ -254,40 +276,51 @@ def _pan_handle(s: Setup, out: float):
     return _to_world(s, c_obj), along, rh
 
 
-def power_edge(s: Setup) -> GraspPlan:
+_THUMB_HOOK = (0.0, 1.15, 0.9, 0.9)
+"""Thumb pre-shape (ABD, IN, OUT, TIP) rad for a palm-down wrap: hooked under the palm's base,
+short of the table and clear of a bar across the palm; closing swings it onto the bar."""
+
+
+def power_edge(s: Setup, gap: float = 0.01) -> GraspPlan:
     """Power edge: a power grasp of an object's edge: a frying pan's handle, gripped from
     above 60 mm out from the pan, the palm on the handle and the four fingers wrapping round
-    its side and under it; the thumb is folded across the palm's base."""
+    its side and under it, the opposable thumb hooked under the palm's base closing on it
+    from the other side. The thumb's hook hangs below the handle, so the hand does not come
+    down onto it: it starts with its straight fingers ``gap`` m over the handle and slides
+    along the finger direction until the handle lies across the palm."""
     h = s.hand
     c, along, rh = _pan_handle(s, 0.06)
     n = -unit(_Z - along * (along @ _Z))
     R = rotation_from_axes(h, n, np.cross(_Z, along))
-    grip = np.array([0.015 + rh + 0.004, 0.0, 0.075])
-    # The thumb is folded across the palm's base: open, it would point down into the handle.
-    folded = (0.0, 1.5708, 1.4835, 1.4835)
+    grip = np.array([0.015 + rh + gap, 0.0, 0.075])
     return GraspPlan(
         position=wrist_position(R, grip, c),
         R=R,
-        q_pre=finger_config(h, "open", thumb=folded),
-        q_to=finger_config(h, "fist", thumb=folded),
-        fingers=_FOUR,
-        direction=n,
+        q_pre=finger_config(h, "open", thumb=_THUMB_HOOK),
+        q_to=finger_config(h, "fist"),
+        fingers=("thumb", *_FOUR),
+        direction=R[:, 2],
         notes=f"wrap of a pan handle (radius {rh * 1000:.0f} mm) 60 mm out from the pan",
     )
 
 
-def pinch_bottom(s: Setup, clearance: float = 0.008) -> GraspPlan:
+def pinch_bottom(s: Setup, clearance: float = 0.008, margin: float = 0.006) -> GraspPlan:
     """Pinch bottom: thumb, forefinger and middle finger pinch a bowl's wall as low down as the
-    hand allows: palm down over the rim, the fingertips inside, the thumb outside under the
-    palm, and the pinch point lowered until the thumb (which reaches furthest down) is
-    ``clearance`` m above the table; on a deep bowl that is the wall's lower half."""
+    hand allows: palm down over the rim, the fingertips inside, the thumb's tip outside, and
+    the pinch point lowered until the thumb (which reaches furthest down) is ``clearance`` m
+    above the table, or until the palm and curled fingers come within ``margin`` of the rim."""
     h = s.hand
-    fingers = ("fore", "middle")
-    q = finger_config(h, "fist", thumb=(-0.2618, 1.0, 0.6, 0.6))
-    reach = float(_finger_points(h, q, "thumb")[:, 0].max()) - 0.065
-    z_grip = clearance + reach + _PAD
-    depth = float(s.bounds[1, 2]) - z_grip
-    plan = _vessel_pinch(s, depth, 0.0, fingers, "a bowl's lower wall")
+    _, _, th = _wall(s, 0.5 * float(s.size[2]))
+    q, c, _, v_w = pinch_config(h, th)
+    below = {f: (_finger_points(h, q, f) - c) @ v_w for f in ("thumb", "ring", "little")}
+    pts = link_points(h)[0]  # the palm
+    below["palm"] = (pts - c) @ v_w
+    top = float(s.bounds[1, 2])
+    z_grip = max(
+        clearance + float(below["thumb"].max()),
+        top + margin + max(float(below[f].max()) for f in ("ring", "little", "palm")),
+    )
+    plan = _vessel_pinch(s, top - z_grip, 0.0, ("middle",), "a bowl's lower wall")
     return dataclasses.replace(plan, notes=f"{plan.notes}, {z_grip * 1000:.0f} mm above the table")
 
 
@@ -302,7 +335,7 @@ def handle(s: Setup, depth: float = 0.09, height: float = 0.5) -> GraspPlan:
     (found as the mesh's part beyond the body's radius; the handle is on -x), facing the jug,
     the bar at the middle of the palm's depth; the four fingers curl round the bar and on
     round the body beside it (the loop's opening, ~2 cm, is narrower than two dlr2 fingers),
-    the thumb closes over the top."""
+    the opposable thumb closes on the bar from below the palm's base."""
     h = s.hand
     v = s.obj.mesh.vertices
     body = float(np.abs(v[:, 1]).max())

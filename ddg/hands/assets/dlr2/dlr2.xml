@@ -2,7 +2,11 @@
      Root body "palm" is the WRIST frame of the waypoint vector: origin at the wrist (centre of the
      palm's base), +z from the wrist towards the middle fingertip, +x the palm normal (the side the
      fingers close towards), +y towards the thumb. Each finger: ABD (about x) and IN (about y) at
-     the knuckle, then OUT and TIP (about y); positive flexion curls towards +x. -->
+     the knuckle, then OUT and TIP (about y); positive flexion curls towards +x. The thumb is
+     opposable: mounted at the palm's base on the thumb side, just in front of the palm face; at
+     its lower limits it points straight out of the palm (+x, 5 degrees towards -y); its flexion
+     axis is about -y, so closing swings it up towards the fingers and its tip meets the curled
+     forefinger's pad in front of the palm (a pinch at x ~ 0.08 m, z ~ 0.1 m). -->
 <mujoco model="dlr2">
   <compiler angle="radian" autolimits="true"/>
   <default>
@@ -21,7 +25,7 @@
     <body name="palm" childclass="dlr2">
       <geom name="palm" type="box" pos="0 0 0.05" size="0.015 0.0475 0.05" mass="0.45"/>
       <geom name="forearm" type="cylinder" pos="0 0 -0.03" size="0.03 0.03" mass="0.25" rgba="0.4 0.42 0.48 1"/>
-      <body name="thumb_proximal" pos="0.01 0.044 0.034" xyaxes="0.8099 -0.5864 -0.0132 0.0258 0.0581 -0.998">
+      <body name="thumb_proximal" pos="0.022 0.04 0.022" xyaxes="0.2588 0 0.9659 -0.0842 -0.9962 0.0226">
         <joint name="thumb_ABD" axis="1 0 0" range="-0.2618 0.2618"/>
         <joint name="thumb_IN" axis="0 1 0" range="0.0873 1.5708"/>
         <geom name="thumb_proximal" class="phalanx" fromto="0 0 0 0 0 0.055" size="0.0105" mass="0.06"/>
