@@ -19,6 +19,7 @@ import numpy as np  # noqa: E402
 from ddg.capture import capture_scene  # noqa: E402
 from ddg.gm import object_model, transfer  # noqa: E402
 from ddg.gm._pretrained import default_gm1  # noqa: E402
+from ddg.gm._query import DensityIndex  # noqa: E402
 from ddg.hands import fk  # noqa: E402
 from ddg.objects import make_object  # noqa: E402
 from ddg.scene import sample_scene  # noqa: E402
@@ -45,8 +46,10 @@ def main() -> None:
           f"{n_contacts}")  # fmt: skip
     model = max(gm1.models, key=lambda m: len(m.contacts))  # the slowest to transfer
 
-    t_build = _best_of(lambda: [transfer(c, om, i) for i, c in enumerate(model.contacts)], 10)
-    t_all = _best_of(lambda: [transfer(c, om, 0) for m in gm1.models for c in m.contacts], 3)
+    # A build is the transfer of every contact model plus the search's tree over their kernels.
+    build = lambda m: DensityIndex([transfer(c, om, i) for i, c in enumerate(m.contacts)])  # noqa: E731
+    t_build = _best_of(lambda: build(model), 10)
+    t_all = _best_of(lambda: [build(m) for m in gm1.models], 3)
     print(
         f"query densities, largest grasp model ({len(model.contacts)} links): "
         f"{t_build * 1e3:.1f} ms; mean over the 10 models {t_all * 1e2:.1f} ms "

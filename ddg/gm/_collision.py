@@ -77,13 +77,19 @@ class PenetrationGrid:
         depth[hit] = np.where((d > 0) & (d <= params.max_depth) & (lat2 < lateral**2), d, 0.0)
         return cls(lo, v, depth.reshape(shape), params.sigma_penetration, params.table_z)
 
+    def __post_init__(self) -> None:
+        # A zero border round the grid: indices clipped into it read "outside" as depth 0.
+        padded = np.pad(np.asarray(self.depth, dtype=np.float64), 1)
+        object.__setattr__(self, "_flat", padded.ravel())
+        object.__setattr__(self, "_strides", np.array([padded.shape[1] * padded.shape[2],
+                                                       padded.shape[2], 1]))  # fmt: skip
+        object.__setattr__(self, "_top", np.array(padded.shape) - 1)
+
     def lookup(self, x: np.ndarray) -> np.ndarray:
         """Depth (...,) m at world points x (..., 3); 0 outside the grid."""
-        ijk = np.rint((x - self.origin) / self.voxel).astype(np.int64)
-        shape = np.array(self.depth.shape)
-        inside = np.all((ijk >= 0) & (ijk < shape), axis=-1)
-        ijk = np.where(inside[..., None], ijk, 0)
-        return np.where(inside, self.depth[ijk[..., 0], ijk[..., 1], ijk[..., 2]], 0.0)
+        ijk = np.rint((x - self.origin) / self.voxel).astype(np.int64) + 1
+        ijk = np.clip(ijk, 0, self._top)
+        return self._flat[ijk @ self._strides]
 
     def penalty(self, x: np.ndarray) -> np.ndarray:
         """−Σ_p (d_p/σ)² over the point axis of world points (..., P, 3) → (...,)."""

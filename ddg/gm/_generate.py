@@ -5,12 +5,18 @@ s ~ Q_k, a configuration h_c ~ C; the wrist follows from the kinematics,
 ``T_world_wrist = s · T_wrist_link_k(h_c)⁻¹`` (fk at h_c with an identity wrist).
 
 Improvement: stochastic hill-climbing on
-``E = log C(h_c) + Σ_i log Q_i(T_world_link_i(h_w, h_c)) + penetration``, all candidates in one
-batch. Each step a candidate proposes either a wrist move (Gaussian translation and a random
-rotation about the centroid of its contact links, which keeps the contacts' lever arms short) or
-a joint move (Gaussian, clipped to the limits, coupled), with probability ½ each; it is kept
-when E rises. Step sizes shrink geometrically to ``step_decay`` of their start. After each
-``prune_at`` fraction of the steps only the best ``prune_keep`` fraction survives.
+``E = log C(h_c) + Σ_i log Q_i(T_world_link_i(h_w, h_c)) + penetration``, all candidates (of
+every grasp model, in :func:`generate_grasps_batch`) in one batch. Each step a candidate proposes
+either a wrist move (Gaussian translation and a random rotation about the centroid of its contact
+links, which keeps the contacts' lever arms short) or a joint move (Gaussian, clipped to the
+limits, coupled), with probability ½ each; it is kept when E rises. Step sizes shrink
+geometrically to ``step_decay`` of their start. After each ``prune_at`` fraction of the steps
+only the best ``prune_keep`` fraction survives. The search finds the query densities' tail
+kernels approximately (``query_tail_eps``, see ``_query.py``); the survivors are re-scored
+exactly at the end, and that E ranks them and is returned. With ``approach_table`` the
+penetration term also penalises the table under the hand at the approach's first waypoint (the
+model's pregrasp h^t, backed off ``approach_distance`` along the palm normal, as
+``GM1.trajectories`` makes it); the waypoints in between are not checked.
 """
 
 from __future__ import annotations
@@ -18,15 +24,19 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from scipy.special import logsumexp
 
+from ddg.errors import ConfigError
 from ddg.geometry import as_generator, invert, matrix_to_quat
 from ddg.gm._collision import PenetrationGrid
 from ddg.gm._config_model import ConfigModel
 from ddg.gm._params import GM1Params
-from ddg.gm._query import QueryDensity
+from ddg.gm._query import DensityIndex, QueryDensity
 from ddg.hands import Hand, fk
 
-__all__ = ["Candidates", "generate_grasps"]
+__all__ = ["Candidates", "generate_grasps", "generate_grasps_batch"]
+
+_LOG_2PI = float(np.log(2.0 * np.pi))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -48,24 +58,67 @@ def _rodrigues(w: np.ndarray) -> np.ndarray:
 
 
 class _Energy:
-    """E(h_w, h_c) for batches; remembers the link poses of the last evaluation."""
+    """E(h_w, h_c) for a batch of candidates of several grasp models; also returns the link poses.
 
-    def __init__(self, hand, config, queries, link_idx, grid, points, owner):
-        self.hand, self.config, self.queries, self.link_idx = hand, config, queries, link_idx
-        self.grid, self.points, self.owner = grid, points, owner
+    Candidate c belongs to grasp model ``mid[c]``; its pairs (candidate, contact link) are
+    evaluated in one :class:`DensityIndex` over every model's query densities.
+    """
 
-    def __call__(self, pos, R, q):
+    def __init__(self, hand, configs, queries, link_idx, grid, points, owner, approach=0.0):
+        self.hand, self.link_idx, self.grid = hand, link_idx, grid
+        self.index = DensityIndex([qd for qds in queries for qd in qds])
+        self.first = np.cumsum([0] + [len(qds) for qds in queries])  # density id of link 0
+        # The configuration models, stacked: (M, G, D) centres, (M, G) log weights, (M,) σ.
+        g = max(c.n_gamma for c in configs)
+        self.centres = np.zeros((len(configs), g, hand.n_joints))
+        self.log_w = np.full((len(configs), g), -np.inf)
+        for m, c in enumerate(configs):
+            self.centres[m, : c.n_gamma], self.log_w[m, : c.n_gamma] = c.centres, c.log_weights
+        self.sigma = np.array([c.sigma for c in configs])
+        if grid is not None:  # link-frame points as (L, 4, P_max) blocks: one matmul per batch
+            self.links, counts = np.unique(owner, return_counts=True)
+            self.blocks = np.zeros((len(self.links), 4, counts.max()))
+            self.valid = np.arange(counts.max()) < counts[:, None]
+            for a, li in enumerate(self.links):
+                self.blocks[a, :3, : counts[a]] = points[owner == li].T
+                self.blocks[a, 3, : counts[a]] = 1.0
+        self.approach = None
+        if grid is not None and approach > 0:  # the hand at the approach's first waypoint
+            w0 = np.zeros((len(configs), 7 + hand.n_joints))
+            w0[:, 3] = 1.0
+            w0[:, 7:] = [c.pregrasp for c in configs]
+            x0 = (fk(hand, w0)[:, self.links, :3, :] @ self.blocks).transpose(0, 1, 3, 2)
+            # (M, P, 3): wrist-frame points at h^t, backed off along the palm normal.
+            self.approach = x0[:, self.valid] - approach * np.asarray(hand.palm_normal)
+
+    def pairs(self, mid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(candidate, link, density id) of every contact link of candidates of models ``mid``."""
+        n_links = np.array([len(li) for li in self.link_idx])[mid]
+        cand = np.repeat(np.arange(len(mid)), n_links)
+        k = np.arange(len(cand)) - np.repeat(np.cumsum(n_links) - n_links, n_links)
+        link = np.concatenate([np.asarray(self.link_idx[m]) for m in mid])
+        den = self.first[mid[cand]] + k
+        o = np.argsort(den, kind="stable")  # by density: the tree's memory is walked in order
+        return cand[o], link[o], den[o]
+
+    def __call__(self, mid, pairs, pos, R, q, tail_eps: float = 0.0):
         w = np.concatenate([pos, matrix_to_quat(R), q], axis=1)
         T = fk(self.hand, w)
-        e = self.config.logpdf(q)
-        Tc = T[:, self.link_idx]
-        qc = matrix_to_quat(Tc[..., :3, :3])
-        for c, qd in enumerate(self.queries):  # links, not candidates
-            e = e + qd.evaluate_pq(Tc[:, c, :3, 3], qc[:, c])
+        s = self.sigma[mid]
+        d2 = np.sum((q[:, None] - self.centres[mid]) ** 2, axis=-1)
+        logk = -0.5 * d2 / s[:, None] ** 2 - q.shape[1] * (np.log(s) + 0.5 * _LOG_2PI)[:, None]
+        e = logsumexp(logk + self.log_w[mid], axis=1)
+        cand, link, den = pairs
+        Tc = T[cand, link]
+        lq = self.index.evaluate_pq(den, Tc[:, :3, 3], matrix_to_quat(Tc[:, :3, :3]), tail_eps)
+        e = e + np.bincount(cand, weights=lq, minlength=len(mid))
         if self.grid is not None:
-            To = T[:, self.owner]
-            x = np.einsum("npij,pj->npi", To[..., :3, :3], self.points) + To[..., :3, 3]
+            x = (T[:, self.links, :3, :] @ self.blocks).transpose(0, 1, 3, 2)[:, self.valid]
             e = e + self.grid.penalty(x)
+        if self.approach is not None:  # the table only: the object is approach_distance away
+            z0 = np.matmul(self.approach[mid], R[:, 2, :, None])[..., 0] + pos[:, 2:3]
+            d0 = np.maximum(self.grid.table_z - z0, 0.0)
+            e = e - np.sum(d0**2, axis=1) / self.grid.sigma**2
         return e, T
 
 
@@ -93,43 +146,92 @@ def generate_grasps(
         grid: penetration grid of the new cloud (None: no penetration expert).
         hand_pts: collision points and their link indices (from ``hand_points``) for ``grid``.
     """
+    return generate_grasps_batch(
+        hand, [(config, queries, masses)], [rng], params, n_keep, grid, hand_pts
+    )[0]
+
+
+def generate_grasps_batch(
+    hand: Hand,
+    models: list[tuple[ConfigModel, list[QueryDensity], np.ndarray]],
+    rngs: list,
+    params: GM1Params | None = None,
+    n_keep: int = 10,
+    grid: PenetrationGrid | None = None,
+    hand_pts: tuple[np.ndarray, np.ndarray] | None = None,
+) -> list[Candidates]:
+    """:func:`generate_grasps` for several grasp models at once, one batch for all candidates.
+
+    ``models`` holds (config, queries, masses) per grasp model and ``rngs`` a Generator or seed
+    for each; model m's grasps depend on ``rngs[m]`` only (its own draws, in the same order as
+    a search of that model alone), so the same seeds give the same grasps.
+    """
     params = params or GM1Params()
-    g = as_generator(rng)
+    if len(rngs) != len(models):
+        raise ConfigError(f"one rng per grasp model: got {len(rngs)} for {len(models)} models")
+    gens = [as_generator(r) for r in rngs]
     n = max(params.n_candidates, n_keep)
-    link_idx = [hand.links.index(qd.link) for qd in queries]
-    p = np.asarray(masses, dtype=np.float64)
-    k = g.choice(len(queries), size=n, p=p / p.sum())
-    s = np.empty((n, 4, 4))
-    for i, qd in enumerate(queries):  # links, not candidates
-        sel = np.flatnonzero(k == i)
-        s[sel] = qd.sample(g, len(sel))
-    q = config.sample(g, n)
-    if params.couple_joints:
-        q = hand.apply_coupling(q)
-    w0 = np.concatenate([np.zeros((n, 3)), np.tile([1.0, 0, 0, 0], (n, 1)), q], axis=1)
-    T_wrist_link = fk(hand, w0)[np.arange(n), np.asarray(link_idx)[k]]
-    T_world_wrist = s @ invert(T_wrist_link)
-    pos, R = T_world_wrist[:, :3, 3].copy(), T_world_wrist[:, :3, :3].copy()
+    link_idx = [[hand.links.index(qd.link) for qd in qds] for _, qds, _ in models]
+    pos, R, q = [], [], []
+    for (config, qds, masses), g, li in zip(models, gens, link_idx, strict=True):
+        p = np.asarray(masses, dtype=np.float64)
+        k = g.choice(len(qds), size=n, p=p / p.sum())
+        s = np.empty((n, 4, 4))
+        for i, qd in enumerate(qds):  # links, not candidates
+            sel = np.flatnonzero(k == i)
+            s[sel] = qd.sample(g, len(sel))
+        qm = config.sample(g, n)
+        if params.couple_joints:
+            qm = hand.apply_coupling(qm)
+        w0 = np.concatenate([np.zeros((n, 3)), np.tile([1.0, 0, 0, 0], (n, 1)), qm], axis=1)
+        T_wrist_link = fk(hand, w0)[np.arange(n), np.asarray(li)[k]]
+        T_world_wrist = s @ invert(T_wrist_link)
+        pos.append(T_world_wrist[:, :3, 3])
+        R.append(T_world_wrist[:, :3, :3])
+        q.append(qm)
+    pos, R, q = np.concatenate(pos), np.concatenate(R), np.concatenate(q)
+    mid = np.repeat(np.arange(len(models)), n)
     pts, owner = hand_pts if hand_pts is not None else (None, None)
-    energy = _Energy(hand, config, queries, link_idx, grid if pts is not None else None, pts, owner)
-    e, T = energy(pos, R, q)
+    configs = [c for c, _, _ in models]
+    approach = params.approach_distance if params.approach_table else 0.0
+    energy = _Energy(hand, configs, [qds for _, qds, _ in models], link_idx,
+                     grid if pts is not None else None, pts, owner, approach)  # fmt: skip
+    pairs = energy.pairs(mid)
+    # (M, L) share of each link in its model's contact centroid (the rotation pivot).
+    centroid = np.zeros((len(models), len(hand.links)))
+    for m, li in enumerate(link_idx):
+        centroid[m, li] = 1.0 / len(li)
+    eps = params.query_tail_eps
+    e, T = energy(mid, pairs, pos, R, q, eps)
     prune = {
         int(round(a * params.n_steps)): f
         for a, f in zip(params.prune_at, params.prune_keep, strict=True)
     }
     d = hand.n_joints
-    for step in range(params.n_steps):  # steps; every candidate moves in one batch
+    for step in range(params.n_steps):  # steps; every candidate of every model in one batch
         if step in prune:
-            m = max(n_keep, int(np.ceil(prune[step] * len(e))))
-            best = np.argsort(-e, kind="stable")[:m]
-            pos, R, q, e, T = pos[best], R[best], q[best], e[best], T[best]
-        m = len(e)
+            keep = []
+            for m in range(len(models)):  # ≤ 10 models
+                idx = np.flatnonzero(mid == m)
+                km = max(n_keep, int(np.ceil(prune[step] * len(idx))))
+                keep.append(idx[np.argsort(-e[idx], kind="stable")[:km]])
+            best = np.concatenate(keep)
+            pos, R, q, e, T, mid = pos[best], R[best], q[best], e[best], T[best], mid[best]
+            pairs = energy.pairs(mid)
         scale = params.step_decay ** (step / max(params.n_steps - 1, 1))
-        wrist = g.random(m) < 0.5
-        dp = params.step_position * scale * g.standard_normal((m, 3))
-        Rd = _rodrigues(params.step_rotation * scale * g.standard_normal((m, 3)))
-        dq = params.step_joints * scale * g.standard_normal((m, d))
-        pivot = T[:, link_idx][..., :3, 3].mean(axis=1)
+        counts = np.bincount(mid, minlength=len(models))
+        draws = [  # each model's draws from its own generator, in a single-model search's order
+            (
+                g.random(c) < 0.5,
+                params.step_position * scale * g.standard_normal((c, 3)),
+                params.step_rotation * scale * g.standard_normal((c, 3)),
+                params.step_joints * scale * g.standard_normal((c, d)),
+            )
+            for g, c in zip(gens, counts, strict=True)
+        ]
+        wrist, dp, rot, dq = (np.concatenate(a) for a in zip(*draws, strict=True))
+        Rd = _rodrigues(rot)
+        pivot = np.einsum("nl,nli->ni", centroid[mid], T[..., :3, 3])
         pos_new = np.where(
             wrist[:, None], pivot + np.einsum("nij,nj->ni", Rd, pos - pivot) + dp, pos
         )
@@ -137,7 +239,7 @@ def generate_grasps(
         q_new = np.where(wrist[:, None], q, np.clip(q + dq, hand.lower, hand.upper))
         if params.couple_joints:
             q_new = hand.apply_coupling(q_new)
-        e_new, T_new = energy(pos_new, R_new, q_new)
+        e_new, T_new = energy(mid, pairs, pos_new, R_new, q_new, eps)
         up = e_new > e
         pos, R, q = (
             np.where(up[:, None], pos_new, pos),
@@ -145,6 +247,12 @@ def generate_grasps(
             np.where(up[:, None], q_new, q),
         )
         e, T = np.where(up, e_new, e), np.where(up[:, None, None, None], T_new, T)
-    best = np.argsort(-e, kind="stable")[:n_keep]
-    grasps = np.concatenate([pos[best], matrix_to_quat(R[best]), q[best]], axis=1)
-    return Candidates(grasps, e[best])
+    if eps > 0:  # the survivors' exact energy ranks them and is what is returned
+        e, _ = energy(mid, pairs, pos, R, q)
+    out = []
+    for m in range(len(models)):
+        idx = np.flatnonzero(mid == m)
+        best = idx[np.argsort(-e[idx], kind="stable")[:n_keep]]
+        grasps = np.concatenate([pos[best], matrix_to_quat(R[best]), q[best]], axis=1)
+        out.append(Candidates(grasps, e[best]))
+    return out

@@ -18,7 +18,7 @@ import numpy as np
 from ddg.errors import ConfigError, DdgError, SensingError
 from ddg.geometry import as_generator, quat_to_matrix
 from ddg.gm._collision import PenetrationGrid, hand_points
-from ddg.gm._generate import generate_grasps
+from ddg.gm._generate import generate_grasps_batch
 from ddg.gm._model import GraspModel, _load_npz, _save_npz
 from ddg.gm._object_model import check_cloud, object_model
 from ddg.gm._params import GM1Params
@@ -38,7 +38,8 @@ class Proposals:
     Attributes:
         waypoints: (M, W, 7+D) float64 world-frame approach trajectories ending at the grasp.
         grasp_type: (M,) int index into GRASP_TYPES.
-        likelihood: (M,) float64 log product of experts (eq. 8 plus the penetration expert).
+        likelihood: (M,) float64 log product of experts (eq. 8 plus the penetration expert,
+            which also checks the table at the approach's start).
         rank: (M,) int, 0 = the highest likelihood overall.
         model_index: (M,) int, which grasp model produced each grasp.
         hand: hand name; model_names, model_types: per grasp model; links: ``hand.links``.
@@ -185,19 +186,22 @@ class GM1:
         grid = PenetrationGrid.build(om, p)
         grasps, energy, model_idx = [], [], []
         dens = {"p": [], "w": [], "m": [], "l": []}
-        for m, model in enumerate(self.models):  # ≤ 10 models; candidates are batched inside
+        per_model = []
+        for m, model in enumerate(self.models):  # ≤ 10 models; their searches run in one batch
             qds = [transfer(c, om, np.random.default_rng(seeds[m, 0] + i), p)
                    for i, c in enumerate(model.contacts)]  # fmt: skip
-            cand = generate_grasps(self.hand, model.config, qds, model.masses, seeds[m, 1], p,
-                                   n_keep=per_type, grid=grid, hand_pts=self._hand_pts)  # fmt: skip
-            grasps.append(cand.grasps)
-            energy.append(cand.energy)
-            model_idx.append(np.full(len(cand.energy), m))
+            per_model.append((model.config, qds, model.masses))
             for qd in qds:
                 dens["p"].append(qd.positions.astype(np.float32))
                 dens["w"].append(qd.weights.astype(np.float32))
                 dens["m"].append(np.full(len(qd), m))
                 dens["l"].append(np.full(len(qd), self.hand.links.index(qd.link)))
+        cands = generate_grasps_batch(self.hand, per_model, list(seeds[:, 1]), p, n_keep=per_type,
+                                      grid=grid, hand_pts=self._hand_pts)  # fmt: skip
+        for m, cand in enumerate(cands):
+            grasps.append(cand.grasps)
+            energy.append(cand.energy)
+            model_idx.append(np.full(len(cand.energy), m))
         grasps, energy, model_idx = map(np.concatenate, (grasps, energy, model_idx))
         types = np.array([self.models[m].grasp_type for m in model_idx])
         keep = np.zeros(len(energy), bool)
