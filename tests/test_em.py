@@ -209,3 +209,23 @@ def test_camera_frame_round_trip_and_grasp_vector_layout():
     assert g.shape == (4, 280) and g.dtype == np.float32
     w2, t2 = split_grasp_vector(g)
     assert np.allclose(w2, w_cam, atol=1e-5) and list(t2) == [0, 3, 9, 1]
+
+
+def test_balanced_validation_loss_weights_both_classes_equally():
+    import math
+
+    import torch
+
+    from ddg.em._train import _run
+
+    class Sure(torch.nn.Module):  # always p(success) = 0.9
+        def forward(self, img, g):
+            return torch.tensor([[0.0, math.log(9.0)]]).repeat(len(img), 1)
+
+    y = torch.tensor([1] + [0] * 9)  # one success in ten
+    loader = [(torch.zeros(10, 3, 4, 4), torch.zeros(10, 2), y)]
+    loss, acc, conf, balanced = _run(Sure(), loader, None, "cpu", None)
+    lp, ln = -math.log(0.9), -math.log(0.1)
+    assert loss == pytest.approx((lp + 9 * ln) / 10) and acc == pytest.approx(0.1)
+    assert balanced == pytest.approx((lp + ln) / 2)
+    assert list(conf) == [1, 9, 0, 0]

@@ -33,6 +33,10 @@ class TrainEm:
     """Batch size."""
     lr: float = 0.01
     """Starting learning rate (paper: 0.01, halved every 5 epochs)."""
+    weight_decay: float = 0.0
+    """L2 penalty of SGD (the paper states none)."""
+    patience: int = 5
+    """Epochs without a lower validation loss before training stops."""
     backbone_weights: Path | None = None
     """A local torchvision ImageNet weights file for the backbone (else random initialisation)."""
     hand: str = "dlr2"
@@ -51,9 +55,19 @@ class TrainEm:
         train = store_source(self.data, self.train_where)
         val = store_source(val_root, self.val_where)
         config = EMConfig.for_hand(load_hand(self.hand), arch=self.arch, preset=self.preset)
-        result = train_em(config, train, val, epochs=self.epochs, batch_size=self.batch_size,
-                          lr=self.lr, seed=self.seed, backbone_weights=self.backbone_weights,
-                          progress=not self.json)  # fmt: skip
+        result = train_em(
+            config,
+            train,
+            val,
+            epochs=self.epochs,
+            batch_size=self.batch_size,
+            lr=self.lr,
+            weight_decay=self.weight_decay,
+            patience=self.patience,
+            seed=self.seed,
+            backbone_weights=self.backbone_weights,
+            progress=not self.json,
+        )
         meta = {
             "index_hash": index_hash(self.data, self.train_where),
             "train": {"data": str(self.data), "where": self.train_where, "rows": len(train)},

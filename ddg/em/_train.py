@@ -38,6 +38,8 @@ class EpochRecord:
     confusion: tuple[int, int, int, int]
     """Validation (TP, FP, TN, FN) at threshold 0.5."""
     n_train: int
+    val_loss_balanced: float = math.nan
+    """Validation loss with both classes weighted equally, as the balanced training sees them."""
 
 
 @dataclass
@@ -58,8 +60,23 @@ class TrainResult:
             "epochs_run": len(self.history),
             "stopped_early": self.stopped_early,
             "val_loss": None if b is None else b.val_loss,
+            "val_loss_balanced": None if b is None else b.val_loss_balanced,
             "val_accuracy": None if b is None else b.val_accuracy,
             "val_confusion_tp_fp_tn_fn": None if b is None else list(b.confusion),
+            "history": [
+                {
+                    k: getattr(r, k)
+                    for k in (
+                        "epoch",
+                        "lr",
+                        "train_loss",
+                        "train_accuracy",
+                        "val_loss",
+                        "val_accuracy",
+                    )
+                }  # fmt: skip
+                for r in self.history
+            ],
         }
 
 
@@ -104,14 +121,16 @@ def _dist():
     return None, 0, 1
 
 
-def _run(model, loader, opt, device, dist, bar=None) -> tuple[float, float, np.ndarray]:
-    """One pass; returns mean loss, accuracy, (TP, FP, TN, FN); trains when ``opt`` is given."""
-    sums = torch.zeros(6, dtype=torch.float64, device=device)
+def _run(model, loader, opt, device, dist, bar=None) -> tuple[float, float, np.ndarray, float]:
+    """One pass; returns mean loss, accuracy, (TP, FP, TN, FN) and the class-balanced loss (the
+    mean of the two classes' mean losses); trains when ``opt`` is given."""
+    sums = torch.zeros(8, dtype=torch.float64, device=device)
     for img, g, y in loader:
         img, g, y = img.to(device), g.to(device), y.to(device)
         with torch.set_grad_enabled(opt is not None):
             logits = model(img, g)
-            loss = F.cross_entropy(logits, y)
+            each = F.cross_entropy(logits, y, reduction="none")
+            loss = each.mean()
         if opt is not None:
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -121,9 +140,11 @@ def _run(model, loader, opt, device, dist, bar=None) -> tuple[float, float, np.n
         fp = ((pred == 1) & (y == 0)).sum()
         tn = ((pred == 0) & (y == 0)).sum()
         fn = ((pred == 0) & (y == 1)).sum()
+        each = each.detach()
         sums += torch.stack(
-            [loss.detach() * len(y), torch.tensor(len(y), device=device), tp, fp, tn, fn]
-        ).double()
+            [loss.detach() * len(y), torch.tensor(len(y), device=device), tp, fp, tn, fn,
+             each[y == 1].sum(), each[y == 0].sum()]
+        ).double()  # fmt: skip
         if bar is not None:
             bar.update(len(y))
             bar.set_postfix(
@@ -132,7 +153,16 @@ def _run(model, loader, opt, device, dist, bar=None) -> tuple[float, float, np.n
     if dist is not None:
         dist.all_reduce(sums)
     n = max(float(sums[1]), 1.0)
-    return float(sums[0]) / n, float(sums[2] + sums[4]) / n, sums[2:].long().cpu().numpy()
+    n_pos, n_neg = float(sums[2] + sums[5]), float(sums[3] + sums[4])
+    parts = [float(sums[6]) / n_pos] if n_pos else []
+    parts += [float(sums[7]) / n_neg] if n_neg else []
+    balanced = float(np.mean(parts)) if parts else math.nan
+    return (
+        float(sums[0]) / n,
+        float(sums[2] + sums[4]) / n,
+        sums[2:6].long().cpu().numpy(),
+        balanced,
+    )
 
 
 def train_em(
@@ -143,8 +173,10 @@ def train_em(
     batch_size: int = 64,
     lr: float = 0.01,
     momentum: float = 0.9,
+    weight_decay: float = 0.0,
     lr_halve_every: int = 5,
     patience: int = 5,
+    balanced_val: bool = True,
     policy: SamplingPolicy | None = None,
     seed: int = 0,
     model: EvaluativeModel | None = None,
@@ -164,7 +196,13 @@ def train_em(
         epochs: maximum epochs; ``patience`` epochs without a lower validation loss stop early.
         lr, momentum, lr_halve_every: SGD from lr 0.01, halved every 5 epochs (the paper's
             "GD optimiser"; momentum 0.9 is our choice, 0 gives plain gradient descent).
+        weight_decay: L2 penalty of SGD (the paper does not state one; 0 = none).
         policy: class balancing and colliding-grasp handling (default: the paper's).
+        balanced_val: stop early on the class-balanced validation loss (both classes weighted
+            equally). The paper stops on the validation loss; its training set is balanced
+            and its validation set is not, and a model fitted to a 50/50 prior loses on an
+            unbalanced set merely by that prior, so we read "validation loss" under the
+            training's balance. False: the plain loss.
         model: continue training this model instead of building one from ``config``.
 
     Under an initialised ``torch.distributed`` process group the model is wrapped in
@@ -197,7 +235,7 @@ def train_em(
     if dist is not None:
         net = torch.nn.parallel.DistributedDataParallel(model)
     params = [p for p in model.parameters() if p.requires_grad]
-    opt = torch.optim.SGD(params, lr=lr, momentum=momentum)
+    opt = torch.optim.SGD(params, lr=lr, momentum=momentum, weight_decay=weight_decay)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=lr_halve_every, gamma=0.5)
     val_loader = DataLoader(
         Subset(val_source, val_rows[rank::world].tolist()),
@@ -223,28 +261,25 @@ def train_em(
             leave=False,
         )
         net.train()
-        tl, ta, _ = _run(net, loader, opt, device, dist, bar)
+        tl, ta, _, _ = _run(net, loader, opt, device, dist, bar)
         bar.close()
         net.eval()
-        vl, va, conf = _run(net, val_loader, None, device, dist)
+        vl, va, conf, vb = _run(net, val_loader, None, device, dist)
+        v_stop = vb if balanced_val else vl
         sched.step()
         rec = EpochRecord(
-            epoch, cur_lr, tl, ta, vl, va, tuple(int(c) for c in conf), len(rows) * world
+            epoch, cur_lr, tl, ta, vl, va, tuple(int(c) for c in conf), len(rows) * world, vb
         )
         result.history.append(rec)
         if rank == 0:
             log.info(
-                "epoch %d: lr %.4g train loss %.4f acc %.3f | val loss %.4f acc %.3f",
-                epoch + 1,
-                cur_lr,
-                tl,
-                ta,
-                vl,
-                va,
+                "epoch %d: lr %.4g train loss %.4f acc %.3f | val loss %.4f "
+                "(balanced %.4f) acc %.3f",
+                *(epoch + 1, cur_lr, tl, ta, vl, vb, va),
             )
-        if vl < best:
+        if v_stop < best:
             best, best_state, waited, result.best_epoch = (
-                vl,
+                v_stop,
                 copy.deepcopy(model.state_dict()),
                 0,
                 epoch,
