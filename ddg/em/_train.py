@@ -42,6 +42,10 @@ class EpochRecord:
     """Validation loss with both classes weighted equally, as the balanced training sees them."""
 
 
+_HISTORY_KEYS = ("epoch", "lr", "train_loss", "train_accuracy", "val_loss", "val_loss_balanced",
+                 "val_accuracy")  # fmt: skip
+
+
 @dataclass
 class TrainResult:
     """The trained model (best validation loss), its config with the fitted norm, the history."""
@@ -63,20 +67,7 @@ class TrainResult:
             "val_loss_balanced": None if b is None else b.val_loss_balanced,
             "val_accuracy": None if b is None else b.val_accuracy,
             "val_confusion_tp_fp_tn_fn": None if b is None else list(b.confusion),
-            "history": [
-                {
-                    k: getattr(r, k)
-                    for k in (
-                        "epoch",
-                        "lr",
-                        "train_loss",
-                        "train_accuracy",
-                        "val_loss",
-                        "val_accuracy",
-                    )
-                }  # fmt: skip
-                for r in self.history
-            ],
+            "history": [{k: getattr(r, k) for k in _HISTORY_KEYS} for r in self.history],
         }
 
 
