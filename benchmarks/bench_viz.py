@@ -92,7 +92,7 @@ def bench_demo(data: Path, em: Path, n_scenes: int = 8) -> dict:
     app = App(data, em, "browse", port=_port())
     try:
         s = app.session_for_test()
-        name = next(n for n in app.scorer_names() if n != "GM likelihood")
+        name = next(n for n in app.scorer_names() if n != "GM likelihood" and "stored" not in n)
         out = {"open": [], "em_cold": [], "em_warm": []}
         for sid in ids:
             app.bundles = type(app.bundles)()
