@@ -84,6 +84,7 @@ def test_eval_em_command_reports_and_writes_scores_into_the_index(tmp_path, caps
     store = tmp_path / "demo"
     shutil.copytree(DEMO, store)
     ckpt = tmp_path / "em1.safetensors"
+    before = _em1(store)
     assert main(["train-em", "--data", str(store), "--out", str(ckpt), "--train-where",
                  "scene_id = 'can_017-0'", "--val-where", "scene_id = 'mug_021-0'",
                  "--epochs", "1", "--batch-size", "50", "--json"]) == 0  # fmt: skip
@@ -99,11 +100,24 @@ def test_eval_em_command_reports_and_writes_scores_into_the_index(tmp_path, caps
     assert png.is_file() and len(report["curves"]["GM"]["success_at_rank"]) == 20
     with Dataset.open(store) as ds:
         assert ds.count(f"{TWO_SCENES} AND em1 IS NOT NULL") == 200
-        assert ds.count(f"NOT ({TWO_SCENES}) AND em1 IS NOT NULL") == 0
+        chosen = set(ds.grasps(where=TWO_SCENES, columns=["grasp_id"]).column(0).to_pylist())
+    after = _em1(store)
+    assert after.keys() == before.keys()
+    others = [g for g in after if g not in chosen]
+    assert others and all(np.array_equal(after[g], before[g], equal_nan=True) for g in others)
+    assert any(not np.array_equal(after[g], before[g], equal_nan=True) for g in chosen)
     # The text form names the figures a reader looks for.
     assert main(["eval-em", "--data", str(store), "--em", str(ckpt), "--where", TWO_SCENES]) == 0
     out = capsys.readouterr().out
     assert "TP" in out and "Fisher exact p" in out
+
+
+def _em1(store) -> dict:
+    """grasp id -> stored em1 score (NaN where none)."""
+    with Dataset.open(store) as ds:
+        t = ds.grasps(columns=["grasp_id", "em1"]).to_pydict()
+    return {g: np.float64(np.nan if v is None else v) for g, v in zip(t["grasp_id"], t["em1"],
+                                                                      strict=True)}  # fmt: skip
 
 
 def test_write_scores_with_unknown_ids_writes_nothing(tmp_path):
