@@ -288,3 +288,13 @@ def test_record_writes_the_scene_on_screen(bundled_app, tmp_path, monkeypatch):
     out = s.panels["record"].record()
     assert out == tmp_path / "escape.rrd"  # the browser names a file, never a path
     assert out.stat().st_size > 100_000
+
+
+def test_the_scene_dropdown_follows_a_scene_opened_elsewhere(app):
+    s = app.session_for_test()
+    browse = s.panels["browse"]
+    second = browse.scene_ids[1]
+    assert not browse.gui_scenes.value.startswith(second)
+    s.open_scene(second)  # as a grasp row, a layout or a script would
+    assert browse.gui_scenes.value.split(" ")[0] == second
+    assert s.bundle.scene_id == second  # and setting the dropdown did not reopen another scene

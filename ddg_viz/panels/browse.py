@@ -114,6 +114,15 @@ class BrowsePanel(Panel):
         idx = [int(i) for i in self.s.candidates.grasp_id].index(gid)
         self.s.select_candidate(idx)
 
+    def on_scene(self) -> None:
+        """Show the opened scene in the Scene dropdown when it is on this page (a scene opened
+        from a grasp row, a layout or the API would otherwise leave another one named there)."""
+        sid = self.s.bundle.scene_id if self.s.bundle is not None else None
+        match = next((o for o in self.gui_scenes.options if o.split(" ")[0] == sid), None)
+        if match is not None and self.gui_scenes.value != match:
+            with self.quiet():
+                self.gui_scenes.value = match
+
     # -- queries -----------------------------------------------------------------------------
 
     def where(self) -> str | None:
