@@ -2,8 +2,8 @@
 
 Starts ``ddg_viz.App`` per layout, opens a page in headless Debian chromium (playwright), opens a
 scene and does what the layout is for: ``browse`` lists the store, ``compare-ranking`` re-ranks
-with the EM, ``debug-failure`` selects the EM's top-ranked grasp that failed and plays its
-replay, ``tune`` runs GA1 on the EM's top grasp. Writes ``docs/viz_<layout>.png``.
+with the EM, ``debug-failure`` selects GM1's best-ranked failed grasp among the top k and shows
+its replay, ``tune`` runs GA1 on the EM's top grasp. Writes ``docs/viz_<layout>.png``.
 
     .venv/bin/python scripts/screenshot_layouts.py [--scene mug_021-0] [--out docs]
 """
@@ -46,10 +46,10 @@ def shoot(browser, layout: str, scene: str, out: Path) -> Path:
         s = app.sessions[max(set(app.sessions) - before)]
         s.open_scene(scene)
         em = next((n for n in app.scorer_names() if n.startswith("em")), None)
-        if em and layout != "browse":
+        if em and layout in ("compare-ranking", "tune"):
             s.rerank(em)
         if layout == "debug-failure":
-            order = list(s.top(len(s.candidates)))
+            order = list(s.top())  # the layout's top k, as the Candidate dropdown lists them
             failed = [i for i in order if s.candidates.outcome[i] == "failure"]
             s.select_candidate(int(failed[0] if failed else order[0]))
             replay = s.panels["replay"]
