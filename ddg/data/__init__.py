@@ -16,7 +16,7 @@ from ddg.data._query import QUERY_COLUMNS, query_grasps, store_stats
 from ddg.data._records import GraspRecord
 from ddg.data._schema import GRASP_BITS, GRASPS_SCHEMA, OBJECTS_SCHEMA, SCENES_SCHEMA, grasp_id
 from ddg.data._stats import STATS_COLUMNS, format_stats, stats
-from ddg.data._where import where_sql
+from ddg.data._where import sql_literal, where_sql
 from ddg.data._writer import N_WAYPOINTS, DatasetWriter
 
 __all__ = [
@@ -44,5 +44,6 @@ __all__ = [
     "store_stats",
     "to_ddg_view",
     "to_frame",
+    "sql_literal",
     "where_sql",
 ]

@@ -9,7 +9,7 @@ import pyarrow as pa
 
 from ddg.data._layout import Layout
 from ddg.data._schema import GRASPS_SCHEMA, SCENES_SCHEMA
-from ddg.data._where import check_columns, order_sql, where_sql
+from ddg.data._where import check_columns, order_sql, sql_literal, where_sql
 from ddg.errors import ConfigError, DatasetError
 
 __all__ = ["IndexQuery"]
@@ -18,7 +18,7 @@ _SCHEMAS = {"grasps": GRASPS_SCHEMA, "scenes": SCENES_SCHEMA}
 
 
 def _sql_list(paths: Sequence[str]) -> str:
-    return "[" + ", ".join("'" + p.replace("'", "''") + "'" for p in paths) + "]"
+    return "[" + ", ".join(sql_literal(p) for p in paths) + "]"
 
 
 class IndexQuery:

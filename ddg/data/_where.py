@@ -14,7 +14,7 @@ from collections.abc import Iterable, Sequence
 
 from ddg.errors import ConfigError
 
-__all__ = ["FUNCTIONS", "KEYWORDS", "check_columns", "order_sql", "where_sql"]
+__all__ = ["FUNCTIONS", "KEYWORDS", "check_columns", "order_sql", "sql_literal", "where_sql"]
 
 KEYWORDS = frozenset(
     "and or not in is null like ilike between true false case when then else end".split()
@@ -36,6 +36,11 @@ _TOKEN = re.compile(
     """,
     re.VERBOSE,
 )
+
+
+def sql_literal(value) -> str:
+    """``value`` as a single-quoted SQL string literal (quotes doubled)."""
+    return "'" + str(value).replace("'", "''") + "'"
 
 
 def _help(columns: Iterable[str]) -> str:

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
+from ddg.data import sql_literal
 from ddg.errors import ConfigError, DatasetError, DdgError, known
 from ddg.record._blueprint import LayoutContext, build_blueprint, load_layout
 from ddg.record._ranking import log_ranking
@@ -69,10 +70,6 @@ class RecordSummary:
     n_views: int
     blueprint: str
     bytes: int
-
-
-def _quote(s: str) -> str:
-    return "'" + s.replace("'", "''") + "'"
 
 
 def _scene_ids(ds) -> list[str]:
@@ -171,7 +168,7 @@ def record_scene(
         more = f" (and {len(ids) - 20} more)" if len(ids) > 20 else ""
         raise DatasetError(f"no scene {scene_id!r} in {ds.root}; scenes: {known(ids[:20])}{more}")
     arrays = ds.scene_arrays(scene_id)
-    table = ds.grasps(f"scene_id = {_quote(scene_id)}", columns=_COLUMNS, order_by="grasp_id")
+    table = ds.grasps(f"scene_id = {sql_literal(scene_id)}", columns=_COLUMNS, order_by="grasp_id")
     rows = table.to_pylist()
     gid0 = int(arrays["grasp_ids"][0]) if len(arrays["grasp_ids"]) else 0
     local = np.array([r["grasp_id"] - gid0 for r in rows], np.int64)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+from ddg.data import sql_literal
 from ddg.gm import GRASP_TYPES
 from ddg.sim import CAUSES, OUTCOMES
 from ddg_viz._colors import OUTCOME_RGB
@@ -14,20 +15,16 @@ ANY = "(any)"
 DISAGREE = ("(off)", "EM1", "EM2", "EM3")
 
 
-def _lit(v: str) -> str:
-    return "'" + str(v).replace("'", "''") + "'"
-
-
 def filter_sql(f: dict[str, str]) -> str | None:
     """The Browse filters as a grasps-index filter (validated again by ``ddg.data``)."""
     parts = []
     for col in ("split", "class", "gm", "outcome", "cause", "grasp_type_name"):
         v = f.get(col, ANY)
         if v and v != ANY:
-            parts.append(f"{col} = {_lit(v)}")
+            parts.append(f"{col} = {sql_literal(v)}")
     obj = f.get("object_id", "").strip()
     if obj:
-        parts.append(f"contains(object_id, {_lit(obj)})")
+        parts.append(f"contains(object_id, {sql_literal(obj)})")
     em = f.get("disagree", DISAGREE[0])
     if em in DISAGREE[1:]:
         c = em.lower()
