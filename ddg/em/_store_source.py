@@ -18,7 +18,18 @@ from ddg.em._inputs import grasp_vector
 from ddg.em._sources import ArraySource
 from ddg.errors import DatasetError
 
-__all__ = ["index_hash", "store_source"]
+__all__ = ["index_hash", "paired_rows", "store_source"]
+
+
+def paired_rows(arrays: dict, grasp_ids, view_ids) -> tuple[np.ndarray, np.ndarray]:
+    """For grasps of one scene (``arrays``: its ``Dataset.scene_arrays``): each grasp's row in
+    the scene's ``traj_cam`` and the row (in ``views``/``depth``) of the view it is paired with."""
+    row_of = {int(g): k for k, g in enumerate(arrays["grasp_ids"])}
+    view_row = {int(v.view_id): k for k, v in enumerate(arrays["views"])}
+    return (
+        np.asarray([row_of[int(g)] for g in grasp_ids], np.int64),
+        np.asarray([view_row[int(v)] for v in view_ids], np.int64),
+    )
 
 
 def store_source(root: str | os.PathLike, where: str | None = None) -> ArraySource:
@@ -43,16 +54,16 @@ def store_source(root: str | os.PathLike, where: str | None = None) -> ArraySour
         picked = []
         for scene_id, idx in by_scene.items():  # one array read per scene
             a = ds.scene_arrays(scene_id)
-            row_of = {int(g): k for k, g in enumerate(a["grasp_ids"])}
-            view_row = {int(v.view_id): k for k, v in enumerate(a["views"])}
+            g_rows, v_rows = paired_rows(
+                a, [rows["grasp_id"][i] for i in idx], [rows["view_id"][i] for i in idx]
+            )
             first = len(images)
             for k, v in enumerate(a["views"]):
                 images.append(em_image_from_ddg(a["depth"][k], v.intrinsics))
-            for i in idx:
-                image_index.append(first + view_row[int(rows["view_id"][i])])
-                traj.append(a["traj_cam"][row_of[int(rows["grasp_id"][i])]])
-                types.append(int(rows["grasp_type"][i]))
-                picked.append(i)
+            image_index.extend((first + v_rows).tolist())
+            traj.extend(a["traj_cam"][g_rows])
+            types.extend(int(rows["grasp_type"][i]) for i in idx)
+            picked.extend(idx)
     grasps = grasp_vector(np.stack(traj), np.asarray(types))
     outcome = np.asarray(rows["outcome"], dtype=object)[picked].astype(str)
     gm = np.char.lower(np.asarray(rows["gm"], dtype=object)[picked].astype(str))

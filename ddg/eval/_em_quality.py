@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ddg.errors import DatasetError
+from ddg.eval._gm_quality import fisher_p
 from ddg.eval._ranking import order
 
 __all__ = ["EMEvalReport", "classification", "em_evaluation", "plot_success_vs_rank", "roc_auc"]
@@ -95,13 +96,20 @@ def roc_auc(score: np.ndarray, success: np.ndarray) -> float:
     return float((r[y].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
 
 
+def _groups(keys: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Sorted unique keys and, for each, the indices (ascending) of the rows holding it: one
+    sort for all groups, not one scan of every row per group."""
+    uniq, inv = np.unique(keys, return_inverse=True)
+    order_ = np.argsort(inv, kind="stable")
+    return uniq, np.split(order_, np.cumsum(np.bincount(inv, minlength=len(uniq)))[:-1])
+
+
 def _scene_orders(scene_id, score, gm_rank, success, k_max):
     """Per scene: success of the grasp at each rank (S, k_max; NaN past the scene's grasps)
     in GM, EM and optimal order."""
-    scenes = np.unique(scene_id)
+    scenes, groups = _groups(scene_id)
     out = {k: np.full((len(scenes), k_max), np.nan) for k in ("GM", "EM", "optimal")}
-    for i, s in enumerate(scenes):
-        sel = np.flatnonzero(scene_id == s)
+    for i, sel in enumerate(groups):
         sel = sel[np.argsort(gm_rank[sel], kind="stable")]  # GM order; ties in EM order keep it
         y = success[sel].astype(np.float64)
         for name, o in (
@@ -112,13 +120,6 @@ def _scene_orders(scene_id, score, gm_rank, success, k_max):
             r = y[o][:k_max]
             out[name][i, : len(r)] = r
     return scenes, out
-
-
-def _fisher(a_success: int, a_n: int, b_success: int, b_n: int) -> float:
-    from scipy.stats import fisher_exact
-
-    table = [[a_success, a_n - a_success], [b_success, b_n - b_success]]
-    return float(fisher_exact(table).pvalue)
 
 
 def em_evaluation(
@@ -138,6 +139,7 @@ def em_evaluation(
     from tqdm.auto import tqdm
 
     from ddg.data import Dataset
+    from ddg.em._store_source import paired_rows
     from ddg.sensing import em_image_from_ddg
 
     cols = ["grasp_id", "scene_id", "view_id", "grasp_type", "outcome", "gm_rank"]
@@ -152,18 +154,16 @@ def em_evaluation(
         outcome = np.asarray(t["outcome"], dtype=object).astype(str)
         gm_rank = np.asarray(t["gm_rank"], np.int64)
         score = np.full(len(gid), np.nan, np.float64)
-        scenes = np.unique(sid)
-        for s in tqdm(scenes, desc="eval-em", unit="scene", disable=not progress):
-            sel = np.flatnonzero(sid == s)
+        scenes, groups = _groups(sid)
+        for s, sel in tqdm(zip(scenes, groups, strict=True), total=len(scenes), desc="eval-em",
+                           unit="scene", disable=not progress):  # fmt: skip
             a = ds.scene_arrays(str(s))
-            row_of = {int(g): k for k, g in enumerate(a["grasp_ids"])}
-            view_row = {int(v.view_id): k for k, v in enumerate(a["views"])}
-            for v in np.unique(vid[sel]):
-                sv = sel[vid[sel] == v]
-                k = view_row[int(v)]
+            g_rows, v_rows = paired_rows(a, gid[sel], vid[sel])
+            for k in np.unique(v_rows):  # one image pass per view
+                on = v_rows == k
                 image = em_image_from_ddg(a["depth"][k], a["views"][k].intrinsics)
-                traj = a["traj_cam"][[row_of[int(g)] for g in gid[sv]]]
-                score[sv] = scorer.score(scorer.image_features(image), traj, gtype[sv])
+                traj = a["traj_cam"][g_rows[on]]
+                score[sel[on]] = scorer.score(scorer.image_features(image), traj, gtype[sel[on]])
     success = outcome == "success"
     collided = outcome == "collided"
     summary = _summarise(sid, score, gm_rank, success, collided, k_max)
@@ -182,7 +182,7 @@ def _top(by_rank: dict, n: int) -> dict:
         "gm_rate": top["GM"] / n if n else float("nan"),
         "em_rate": top["EM"] / n if n else float("nan"),
         "optimal_rate": top["optimal"] / n if n else float("nan"),
-        "fisher_p": _fisher(top["EM"], n, top["GM"], n),
+        "fisher_p": fisher_p(top["EM"], n, top["GM"], n),
     }
 
 

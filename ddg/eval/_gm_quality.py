@@ -26,6 +26,7 @@ __all__ = [
     "GMQualityConfig",
     "GMQualityReport",
     "evaluation_scene_ids",
+    "fisher_p",
     "gm_quality",
     "random_baseline",
 ]
@@ -120,8 +121,6 @@ def _hand_axes(hand) -> np.ndarray:
 
 def gm_quality(config: GMQualityConfig | None = None, gm=None, progress: bool = True):
     """Run the evaluation; returns a :class:`GMQualityReport`."""
-    from scipy.stats import fisher_exact
-
     from ddg.capture import capture_scene
     from ddg.gm._pretrained import default_gm1
     from ddg.objects import make_object
@@ -175,11 +174,7 @@ def gm_quality(config: GMQualityConfig | None = None, gm=None, progress: bool = 
         return {"successes": int(np.sum(x)), "trials": len(x), "rate": float(np.mean(x))}
 
     def p_value(a, b):
-        table = [
-            [int(np.sum(a)), len(a) - int(np.sum(a))],
-            [int(np.sum(b)), len(b) - int(np.sum(b))],
-        ]
-        return float(fisher_exact(table, alternative="two-sided").pvalue)
+        return fisher_p(int(np.sum(a)), len(a), int(np.sum(b)), len(b))
 
     summary = {
         "scenes": len(spans),
@@ -194,6 +189,14 @@ def gm_quality(config: GMQualityConfig | None = None, gm=None, progress: bool = 
         "causes_baseline": _causes(results, spans, gm=False),
     }
     return GMQualityReport(rows, summary)
+
+
+def fisher_p(a_success: int, a_n: int, b_success: int, b_n: int) -> float:
+    """Two-sided Fisher exact p-value of a_success of a_n against b_success of b_n."""
+    from scipy.stats import fisher_exact
+
+    table = [[a_success, a_n - a_success], [b_success, b_n - b_success]]
+    return float(fisher_exact(table, alternative="two-sided").pvalue)
 
 
 def _causes(results, spans, gm: bool) -> dict[str, int]:
