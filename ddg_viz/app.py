@@ -61,7 +61,8 @@ class App:
         self.bundles = BundleCache()
         self._scorers: dict[str, Scorer] = {GM_LIKELIHOOD: gm_likelihood()}
         self._add_stored_em()
-        for path in find_checkpoints(Path(em) if em else None):
+        checkpoints = find_checkpoints(Path(em) if em else None)
+        for path in checkpoints:
             try:
                 sc = load_checkpoint_scorer(path, self.hand_name)
                 self._scorers[sc.name] = sc
@@ -69,7 +70,7 @@ class App:
                 self._error("EM checkpoint", f"{path.name} not loaded: {exc}")
             except Exception as exc:  # noqa: BLE001 - a broken checkpoint must not stop the app
                 self._error("EM checkpoint", f"{path.name} not loaded: {type(exc).__name__}: {exc}")
-        if em and not find_checkpoints(Path(em)):
+        if em and not checkpoints:
             log.info("no EM checkpoint at %s: ranking by GM likelihood only", em)
         for sc in scorers or []:
             self._scorers[sc.name] = sc
