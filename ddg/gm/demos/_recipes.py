@@ -157,15 +157,6 @@ def _wall(s: Setup, depth: float, azimuth: float = 0.0, from_bottom: bool = Fals
     return _to_world(s, mid), s.R_obj @ d_obj, s.scene.scale * (r_out - r_in)
 
 
-def _tilted(out: np.ndarray, tilt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Palm normal and finger direction for a hand over a wall whose outward normal is ``out``:
-    tilt 0 is palm down with the fingers pointing inward; tilt > 0 (rad) swings the palm to
-    face inward (the hand comes more from the side)."""
-    n0, f0 = -_Z, -out
-    c, sn = np.cos(tilt), np.sin(tilt)
-    return unit(c * n0 + sn * f0), unit(c * f0 - sn * n0)
-
-
 def _vessel_pinch(s, depth, tilt_deg, support, what, from_bottom=False) -> GraspPlan:
     """:func:`_plate_pinch` of a revolved vessel's wall (see :func:`_wall`)."""
     # The side where the wall is thinnest: away from a handle or spout.
