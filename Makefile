@@ -17,6 +17,7 @@ $(STAMP): pyproject.toml scripts/setup-system.sh
 	@test -x $(PY) || python3 -m venv $(VENV)
 	@$(PY) -m pip install -q --upgrade pip
 	@$(PY) -m pip install -q -e '.[all]'
+	@$(PY) -m ddg._native || { echo "setup: the native check failed (above); nothing else runs"; exit 1; }
 	@touch $(STAMP)
 
 setup: $(STAMP)

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 
 from ddg.cli import main
+
+DEMO = Path(__file__).resolve().parents[1] / "data" / "demo"
 
 SUBCOMMANDS = [
     ["demo"],
@@ -84,6 +87,30 @@ def test_demo_writes_a_picture(tmp_path, capsys):
     summary = run_json(["demo", "--object", "can_000", "--out", str(out)], capsys)
     assert out.stat().st_size > 10_000
     assert summary["points"] >= 250
+
+
+@pytest.mark.parametrize(
+    ("argv", "flag", "named"),
+    [
+        (["propose", "--scene", "can_000-3", "--out", "cands.json"], "--out", ".npz"),
+        (["demo", "--out", "demo.jpg"], "--out", ".png"),
+        (["record", "--data", "data/demo", "--scene", "x", "--out", "rec.mp4"], "--out", ".rrd"),
+        (["eval-em", "--data", "data/demo", "--png", "curves.svg"], "--png", ".png"),
+        (["train-em", "--data", "data/demo", "--out", "em.pt"], "--out", ".safetensors"),
+    ],
+    ids=lambda v: v[0] if isinstance(v, list) else None,
+)
+def test_an_output_name_of_another_format_is_one_error_naming_the_format(
+    argv, flag, named, tmp_path, monkeypatch, capsys
+):
+    monkeypatch.chdir(tmp_path)
+    if "data/demo" in argv:
+        argv = [str(DEMO) if a == "data/demo" else a for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"ddg: error: {flag} ")
+    assert f"name the file with {named}" in err[0]
+    assert list(tmp_path.iterdir()) == []  # nothing written
 
 
 @pytest.fixture(scope="module")

@@ -145,7 +145,7 @@ def _copy(exported, tmp_path):
     return dst, folders
 
 
-@pytest.mark.parametrize("damage", ["size", "count", "png"])
+@pytest.mark.parametrize("damage", ["size", "count", "records"])
 def test_bad_scene_folders_give_one_error_naming_them_or_are_skipped(exported, tmp_path, damage):
     dst, folders = _copy(exported, tmp_path)
     bad = folders[1]
@@ -159,8 +159,9 @@ def test_bad_scene_folders_give_one_error_naming_them_or_are_skipped(exported, t
         (bad / "graspData.data").write_bytes(bytes(meta) + bytes(40))
         msg = "data.bin holds 6 grasps but graspData.data counts 7"
     else:
-        (bad / "images" / "3.png").unlink()
-        msg = "images/3.png is missing"
+        meta = (bad / "graspData.data").read_bytes()
+        (bad / "graspData.data").write_bytes(meta + bytes(6 * 2))  # 42-byte records fit neither
+        msg = r"holds 252 bytes of records; expected 6 × 40 = 240 \(with likelihood\) or 6 × 36"
     with pytest.raises(DatasetError, match=msg) as err:
         read_ddg_scene(bad)
     assert str(bad) in str(err.value)
@@ -169,3 +170,41 @@ def test_bad_scene_folders_give_one_error_naming_them_or_are_skipped(exported, t
     report = import_ddg(dst, tmp_path / "lenient", skip_bad=True)
     assert report.scenes == 2 and [s for s, _ in report.skipped] == [str(bad)]
     assert Dataset.open(tmp_path / "lenient").count_scenes() == 2
+
+
+def _drop_likelihood(folder):
+    from ddg.data._ddg_files import GRASP_DTYPE
+
+    meta = (folder / "graspData.data").read_bytes()
+    rec = np.frombuffer(meta[4:], GRASP_DTYPE)
+    names = [n for n in GRASP_DTYPE.names if n != "likelihood"]
+    short = np.zeros(len(rec), [d for d in GRASP_DTYPE.descr if d[0] != "likelihood"])
+    for n in names:
+        short[n] = rec[n]
+    (folder / "graspData.data").write_bytes(meta[:4] + short.tobytes())
+    return rec
+
+
+def test_records_without_likelihood_are_read_and_the_layout_is_reported(exported, tmp_path):
+    dst, folders = _copy(exported, tmp_path)
+    rec = _drop_likelihood(folders[0])
+    scene = read_ddg_scene(folders[0])
+    assert scene.record_layout == "36-byte records (without likelihood)"
+    assert np.isnan(scene.grasps["likelihood"]).all()
+    np.testing.assert_array_equal(scene.grasps["cam_pos"], rec["cam_pos"])
+    report = import_ddg(dst, tmp_path / "store")
+    assert report.layouts == {"36-byte records (without likelihood)": 1,
+                              "40-byte records (with likelihood)": 2}  # fmt: skip
+    assert report.scenes == 3 and report.skipped == []
+
+
+def test_a_missing_image_or_type_mismatch_is_noted_not_refused(exported, tmp_path):
+    dst, folders = _copy(exported, tmp_path)
+    (folders[1] / "images" / "3.png").unlink()
+    scene = read_ddg_scene(folders[1])
+    assert scene.missing_images == (3,) and not scene.images[3].any()
+    report = import_ddg(dst, tmp_path / "store")
+    assert report.scenes == 3
+    assert [(f, n.split(";")[0]) for f, n in report.notes] == [
+        (str(folders[1]), "1 images missing (first: images/3.png)")
+    ]

@@ -131,14 +131,16 @@ def test_user_mesh_unsupported_and_unreadable_list_the_supported(tmp_path):
         load_user_mesh(q)
 
 
-def test_user_mesh_open_sheet_is_rejected(tmp_path):
+def test_user_mesh_open_tube_is_capped_into_a_solid(tmp_path):
     tube = trimesh.creation.cylinder(radius=0.03, height=0.1, sections=32)
     keep = np.abs(tube.face_normals[:, 2]) < 0.5  # drop both caps: an open sheet
     sheet = trimesh.Trimesh(tube.vertices, tube.faces[keep])
     path = tmp_path / "sheet.obj"
     sheet.export(path)
-    with pytest.raises(MeshError, match="not watertight"):
-        load_user_mesh(path)
+    notes = []
+    solid = load_user_mesh(path, notify=notes.append)
+    assert solid.is_watertight and solid.volume == pytest.approx(tube.volume, rel=1e-6)
+    assert "capped 2 holes" in notes[0]
 
 
 def test_user_mesh_in_millimetres_suggests_a_scale(tmp_path):

@@ -42,3 +42,21 @@ def _fmt(v) -> str:
     if v is None:
         return "-"
     return str(v)
+
+
+def check_suffix(path, suffixes: Sequence[str], writes: str, flag: str = "--out") -> None:
+    """Raise ConfigError unless ``path`` ends in one of ``suffixes`` ('' admits no suffix).
+
+    ``writes`` names the format the command writes, e.g. "a NumPy .npz archive".
+    """
+    from pathlib import Path
+
+    from ddg.errors import ConfigError
+
+    suffix = Path(path).suffix.lower()
+    if suffix not in suffixes:
+        named = " or ".join(s for s in suffixes if s)
+        raise ConfigError(
+            f"{flag} {path}: this command writes {writes}; name the file with {named}"
+            + (f" (not {suffix})" if suffix else "")
+        )

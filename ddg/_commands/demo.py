@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import tyro
 
-from ddg._commands._output import emit_json
+from ddg._commands._output import check_suffix, emit_json
 from ddg._commands._source import ObjectSource
 
 
@@ -37,6 +37,7 @@ class Demo:
         from ddg.scene import sample_scene
         from ddg.sensing import em_image, estimate_features
 
+        check_suffix(self.out, (".png",), "a PNG picture")
         obj, config = self.source.load()
         scene = sample_scene(obj, self.seed, config)
         cap = capture_scene(scene, obj)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from ddg._commands._output import emit_json
+from ddg._commands._output import check_suffix, emit_json
 
 
 @dataclasses.dataclass
@@ -37,6 +37,8 @@ class EvalEm:
         from ddg.em import EMRanker, load_checkpoint, shipped_checkpoint
         from ddg.eval import em_evaluation, plot_success_vs_rank
 
+        if self.png:
+            check_suffix(self.png, (".png",), "a PNG plot", flag="--png")
         ckpt = self.em or shipped_checkpoint()
         model, config, _ = load_checkpoint(ckpt, hand=self.hand)
         where = self.where or f"split = {sql_literal(self.split)}"

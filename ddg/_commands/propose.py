@@ -8,7 +8,7 @@ from typing import Literal
 
 import tyro
 
-from ddg._commands._output import emit_json, emit_table
+from ddg._commands._output import check_suffix, emit_json, emit_table
 from ddg._commands._target import SceneTarget
 
 
@@ -39,6 +39,7 @@ class Propose:
         from ddg.gm import GRASP_TYPES
         from ddg.gm._pretrained import default_gm1
 
+        check_suffix(self.out, (".npz",), "a NumPy .npz archive")
         scene, obj = self.target.resolve()
         view = capture_scene(scene, obj).view(self.view)
         gm = default_gm1(self.hand)

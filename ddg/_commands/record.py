@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from ddg._commands._output import emit_json
+from ddg._commands._output import check_suffix, emit_json
 
 
 @dataclasses.dataclass
@@ -35,6 +35,7 @@ class Record:
         from ddg.data import Dataset
         from ddg.record import record_scene
 
+        check_suffix(self.out, (".rrd",), "a rerun recording")
         with Dataset.open(self.data) as ds:
             s = record_scene(
                 self.out, ds, self.scene, grasps=self.grasps, view_id=self.view, em=self.em,

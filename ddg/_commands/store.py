@@ -104,6 +104,10 @@ def _report(report, as_json: bool, verb: str) -> int:
         emit_json(report.to_dict())
         return 0
     print(f"{verb} {report.scenes} scenes, {report.grasps} grasps")
+    for layout, n in sorted(report.layouts.items()):
+        print(f"graspData.data: {layout} in {n} scene{'s' * (n != 1)}")
+    for folder, note in report.notes:
+        print(f"note {folder}: {note}")
     for folder, why in report.skipped:
         print(f"skipped {folder}: {why}")
     return 0

@@ -2,8 +2,11 @@
 
 ``data.bin``: N × 285 float32 — [0] success (1, 0, −1 = a kept colliding grasp), [1..4] lift
 drift, [5..14] grasp-type one-hot, [15..284] 10 × 27 waypoints in the view frame.
-``graspData.data``: int32 N, then N × (int32 viewId, int32 waypointCount, float32 likelihood,
-int32 graspType, float32 gazeDir[3], float32 camPos[3]) = 40 bytes each.
+``graspData.data``: int32 N, then N records of (int32 viewId, int32 waypointCount, float32
+likelihood, int32 graspType, float32 gazeDir[3], float32 camPos[3]) = 40 bytes each. The original
+simulator's history also wrote records without the likelihood (36 bytes each); the reader infers
+the record size from the file length and the count (:data:`RECORD_LAYOUTS`), and the writer
+writes the 40-byte layout.
 ``images/<k>.png``: the 224 × 224 16-bit depth image paired with grasp k (0-based).
 """
 
@@ -19,7 +22,14 @@ from ddg.data import _layout as lay
 from ddg.errors import DatasetError, SensingError
 from ddg.sensing import EM_SIZE, read_ddg_png, write_ddg_png
 
-__all__ = ["GRASP_DTYPE", "ROW_FLOATS", "DdgScene", "read_ddg_scene", "write_ddg_scene"]
+__all__ = [
+    "GRASP_DTYPE",
+    "RECORD_LAYOUTS",
+    "ROW_FLOATS",
+    "DdgScene",
+    "read_ddg_scene",
+    "write_ddg_scene",
+]
 
 ROW_FLOATS = 285
 GRASP_DTYPE = np.dtype(
@@ -32,6 +42,12 @@ GRASP_DTYPE = np.dtype(
         ("cam_pos", "<f4", (3,)),
     ]
 )
+_GRASP_DTYPE_36 = np.dtype([d for d in GRASP_DTYPE.descr if d[0] != "likelihood"])
+RECORD_LAYOUTS: dict[int, str] = {
+    GRASP_DTYPE.itemsize: "40-byte records (with likelihood)",
+    _GRASP_DTYPE_36.itemsize: "36-byte records (without likelihood)",
+}
+"""graspData.data record size (bytes) → its name; a 36-byte file imports likelihood NaN."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,6 +58,10 @@ class DdgScene:
     data: np.ndarray
     grasps: np.ndarray
     images: np.ndarray
+    record_layout: str = RECORD_LAYOUTS[40]
+    """Which graspData.data layout the folder used (a value of :data:`RECORD_LAYOUTS`)."""
+    missing_images: tuple[int, ...] = ()
+    """Grasps whose images/<k>.png is absent (their image reads as all-invalid zeros)."""
 
 
 def read_ddg_scene(folder: Path) -> DdgScene:
@@ -61,22 +81,34 @@ def read_ddg_scene(folder: Path) -> DdgScene:
     if len(meta) < 4:
         raise DatasetError(f"DDG scene {folder}: graspData.data has no int32 count")
     count = int(np.frombuffer(meta[:4], "<i4")[0])
-    if len(meta) != 4 + count * GRASP_DTYPE.itemsize:
+    body = len(meta) - 4
+    size = body // count if count > 0 and body % count == 0 else (40 if body == 0 else None)
+    if count < 0 or size not in RECORD_LAYOUTS:
         raise DatasetError(
-            f"DDG scene {folder}: graspData.data says {count} grasps but holds "
-            f"{len(meta) - 4} bytes of records (expected {count * GRASP_DTYPE.itemsize})"
+            f"DDG scene {folder}: graspData.data says {count} grasps but holds {body} bytes of "
+            f"records; expected {count} × 40 = {max(count, 0) * 40} (with likelihood) or "
+            f"{count} × 36 = {max(count, 0) * 36} (without)"
         )
     if count != len(data):
         raise DatasetError(
             f"DDG scene {folder}: data.bin holds {len(data)} grasps but graspData.data "
             f"counts {count}"
         )
-    grasps = np.frombuffer(meta[4:], GRASP_DTYPE).copy()
+    if size == GRASP_DTYPE.itemsize:
+        grasps = np.frombuffer(meta[4:], GRASP_DTYPE).copy()
+    else:
+        short = np.frombuffer(meta[4:], _GRASP_DTYPE_36)
+        grasps = np.zeros(count, GRASP_DTYPE)
+        for name in short.dtype.names:
+            grasps[name] = short[name]
+        grasps["likelihood"] = np.nan
     images = np.zeros((count, EM_SIZE, EM_SIZE), np.uint16)
+    missing = []
     for k in range(count):
         png = folder / "images" / f"{k}.png"
         if not png.is_file():
-            raise DatasetError(f"DDG scene {folder}: images/{k}.png is missing")
+            missing.append(k)
+            continue
         try:
             img = read_ddg_png(png)
         except SensingError as exc:
@@ -87,7 +119,7 @@ def read_ddg_scene(folder: Path) -> DdgScene:
                 f"expected ({EM_SIZE}, {EM_SIZE})"
             )
         images[k] = img
-    return DdgScene(data, grasps, images)
+    return DdgScene(data, grasps, images, RECORD_LAYOUTS[size], tuple(missing))
 
 
 def write_ddg_scene(folder: Path, scene: DdgScene) -> None:

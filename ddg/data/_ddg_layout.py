@@ -62,12 +62,18 @@ class ConversionReport:
     scenes: int = 0
     grasps: int = 0
     skipped: list[tuple[str, str]] = field(default_factory=list)
+    layouts: dict[str, int] = field(default_factory=dict)
+    """graspData.data record layout → scene folders read with it."""
+    notes: list[tuple[str, str]] = field(default_factory=list)
+    """(scene folder, what was tolerated): read, but not as the format says."""
 
     def to_dict(self) -> dict:
         return {
             "scenes": self.scenes,
             "grasps": self.grasps,
             "skipped": [{"scene": s, "reason": r} for s, r in self.skipped],
+            "layouts": dict(self.layouts),
+            "notes": [{"scene": s, "note": n} for s, n in self.notes],
         }
 
 
@@ -85,7 +91,9 @@ def _camera(gaze: np.ndarray, cam_pos: np.ndarray) -> np.ndarray:
     return T
 
 
-def _convert(folder: Path, split: str, object_id: str, gm: str, wp_dim: int):
+def _convert(folder: Path, split: str, object_id: str, gm: str, wp_dim: int, notes: list):
+    """One scene folder → store rows. Refuses only what makes the folder unreadable (sizes,
+    outcome codes, a grasp with no valid type); anything else is read and noted."""
     s = read_ddg_scene(folder)
     n = len(s.data)
     if ROW_FLOATS - 15 != N_WAYPOINTS * wp_dim:
@@ -99,13 +107,27 @@ def _convert(folder: Path, split: str, object_id: str, gm: str, wp_dim: int):
         raise DatasetError(f"DDG scene {folder}: success values {bad[:3]} are not 1, 0 or -1")
     types = s.grasps["grasp_type"].astype(int)
     onehot = s.data[:, 5:15]
-    if np.any((types < 0) | (types >= len(GRASP_TYPES))):
-        raise DatasetError(f"DDG scene {folder}: graspType outside 0..{len(GRASP_TYPES) - 1}")
-    set_rows = onehot.any(axis=1)
-    if np.any(np.argmax(onehot, axis=1)[set_rows] != types[set_rows]):
-        raise DatasetError(f"DDG scene {folder}: grasp-type one-hot disagrees with graspType")
+    set_rows = onehot.max(axis=1) > 0
+    from_hot = np.argmax(onehot, axis=1)
+    out_of_range = (types < 0) | (types >= len(GRASP_TYPES))
+    if np.any(out_of_range & ~set_rows):
+        raise DatasetError(
+            f"DDG scene {folder}: graspType outside 0..{len(GRASP_TYPES) - 1} and no one-hot"
+        )
+    if out_of_range.any():
+        notes.append((str(folder), f"{int(out_of_range.sum())} graspType values outside "
+                      f"0..{len(GRASP_TYPES) - 1}; took the one-hot's type"))  # fmt: skip
+        types = np.where(out_of_range, from_hot, types)
+    disagree = set_rows & (from_hot != types)
+    if disagree.any():
+        notes.append((str(folder), f"{int(disagree.sum())} grasp-type one-hots disagree with "
+                      "graspType; kept graspType"))  # fmt: skip
     if np.any(s.grasps["waypoint_count"] != N_WAYPOINTS):
-        raise DatasetError(f"DDG scene {folder}: waypointCount is not {N_WAYPOINTS}")
+        notes.append((str(folder), f"waypointCount is not {N_WAYPOINTS}; read the "
+                      f"{N_WAYPOINTS} waypoints data.bin holds"))  # fmt: skip
+    if s.missing_images:
+        notes.append((str(folder), f"{len(s.missing_images)} images missing (first: "
+                      f"images/{s.missing_images[0]}.png); their depth reads as invalid"))  # fmt: skip
     gaze, cam = s.grasps["gaze"].astype(np.float64), s.grasps["cam_pos"].astype(np.float64)
     traj = from_ddg_view(s.data[:, 15:].reshape(n, N_WAYPOINTS, wp_dim), gaze, cam)
     views, depth, seen = [], [], {}
@@ -137,7 +159,7 @@ def _convert(folder: Path, split: str, object_id: str, gm: str, wp_dim: int):
         "split": split,
         "seed": int(seed) if seed.isdigit() and len(seed) < 19 else None,
     }
-    return scene, views, depth, grasps, traj
+    return scene, views, depth, grasps, traj, s.record_layout
 
 
 def _root_of(src: Path) -> Path:
@@ -170,8 +192,9 @@ def import_ddg(
             for obj_dir in sorted(p for p in set_dir.iterdir() if p.is_dir()):
                 for folder in sorted(p for p in obj_dir.iterdir() if p.is_dir()):
                     try:
-                        scene, views, depth, grasps, traj = _convert(
-                            folder, split, obj_dir.name, gm, wp_dim
+                        notes: list[tuple[str, str]] = []
+                        scene, views, depth, grasps, traj, layout = _convert(
+                            folder, split, obj_dir.name, gm, wp_dim, notes
                         )
                     except (DatasetError, ConfigError) as exc:
                         if not skip_bad:
@@ -181,6 +204,8 @@ def import_ddg(
                     if writer.has_scene(scene["scene_id"]):
                         continue
                     writer.write_scene(scene, views, depth, grasps, traj, gm=gm)
+                    report.notes.extend(notes)
+                    report.layouts[layout] = report.layouts.get(layout, 0) + 1
                     report.scenes += 1
                     report.grasps += len(grasps)
     finally:

@@ -17,6 +17,7 @@ from ddg.objects._classes import (
 from ddg.objects._convex import DEFAULT_COACD_PARAMS, cache_root, convex_parts
 from ddg.objects._library import ObjectLibrary
 from ddg.objects._model import MAX_FACES, ObjectModel, canonicalize, generate, mesh_hash
+from ddg.objects._repair import WRAP_OFFSET_M, RepairReport, repair_mesh, surface_deviation
 from ddg.objects._specs import SPLITS, ObjectSpec, library_specs, make_object, seed_for
 from ddg.objects._user import SUPPORTED_EXTENSIONS, load_user_mesh
 
@@ -29,11 +30,13 @@ __all__ = [
     "MAX_FACES",
     "SPLITS",
     "STAND_CLASSES",
+    "WRAP_OFFSET_M",
     "SUPPORTED_EXTENSIONS",
     "ClassInfo",
     "ObjectLibrary",
     "ObjectModel",
     "ObjectSpec",
+    "RepairReport",
     "cache_root",
     "canonicalize",
     "convex_parts",
@@ -42,5 +45,7 @@ __all__ = [
     "load_user_mesh",
     "make_object",
     "mesh_hash",
+    "repair_mesh",
     "seed_for",
+    "surface_deviation",
 ]

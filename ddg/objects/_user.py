@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import math
 import os
+import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import trimesh
 
 from ddg.errors import ConfigError, MeshError
 from ddg.objects._model import canonicalize
+from ddg.objects._repair import repair_mesh
 
 SUPPORTED_EXTENSIONS: tuple[str, ...] = (".obj", ".stl", ".ply", ".glb")
 """Mesh file types :func:`load_user_mesh` reads."""
@@ -34,14 +37,23 @@ def _fmt(x: float) -> str:
     return f"{x:.1f}" if x >= 1.0 else f"{x:.4g}"
 
 
-def load_user_mesh(path: str | os.PathLike, scale: float = 1.0) -> trimesh.Trimesh:
+def _stderr(line: str) -> None:
+    print(f"ddg: note: {line}", file=sys.stderr)
+
+
+def load_user_mesh(
+    path: str | os.PathLike, scale: float = 1.0, notify: Callable[[str], None] | None = None
+) -> trimesh.Trimesh:
     """Load a mesh file (OBJ, STL, PLY, GLB; a GLB scene is concatenated) for use as an object.
 
     ``scale`` multiplies the coordinates (e.g. 0.001 for a file in millimetres). The result is
     watertight, outward-wound, in metres, upright as in the file (z up), bottom at z = 0 and its
-    footprint centred on the z axis. Raises MeshError for a missing or unreadable file, an
-    unsupported extension, a largest extent outside 0.01-0.5 m, or a mesh that stays open after
-    repair (merged vertices, filled holes, fixed normals).
+    footprint centred on the z axis. A mesh that is not a closed solid (open bottom, duplicated
+    seams, flipped faces, several shells, a scan's holes) is repaired by
+    :func:`ddg.objects.repair_mesh`, and ``notify`` (default: one line on stderr) is told what was
+    done and how far the surface moved. Raises MeshError for a missing or unreadable file, an
+    unsupported extension, a largest extent outside 0.01-0.5 m, or a mesh that cannot be made a
+    solid (no triangles, flat).
     """
     p = Path(path)
     if not p.exists():
@@ -71,17 +83,7 @@ def load_user_mesh(path: str | os.PathLike, scale: float = 1.0) -> trimesh.Trime
             f"mesh {p}: largest extent {_fmt(extent)} m; expected {lo}–{hi} m"
             + _unit_hint(extent, scale)
         )
-    if not mesh.is_watertight:
-        mesh.merge_vertices()
-        mesh.update_faces(mesh.nondegenerate_faces())
-        mesh.remove_unreferenced_vertices()
-        trimesh.repair.fill_holes(mesh)
-    trimesh.repair.fix_normals(mesh)
-    if not mesh.is_watertight:
-        raise MeshError(
-            f"mesh {p} is not watertight, even after repair (merged vertices, filled holes, "
-            "fixed normals); close its holes in a mesh editor"
-        )
-    if mesh.volume < 0:
-        mesh.invert()
+    mesh, report = repair_mesh(mesh, name=str(p))
+    if report.changed:
+        (notify or _stderr)(report.notice(p.name))
     return canonicalize(mesh)
