@@ -99,6 +99,13 @@ def test_em1_frozen_convs_stay_frozen_after_a_training_step(tiny_source):
         assert same == (k in frozen), k
 
 
+def test_without_pretrained_weights_no_image_layer_is_frozen(tiny_source):
+    cfg = EMConfig(arch="em1", preset="lite")
+    assert cfg.frozen_image_layers == 13
+    r = train_em(cfg, tiny_source, tiny_source, epochs=1, batch_size=16, progress=False)
+    assert r.config.frozen_image_layers == 0 and r.model.frozen_parameters() == []
+
+
 def test_tiny_em1_overfits_tiny_synthetic_set(tiny_source):
     cfg = EMConfig(arch="em1", preset="lite", dropout=0.0)
     r = train_em(

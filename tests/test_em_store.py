@@ -34,6 +34,32 @@ def test_store_source_pairs_each_grasp_with_its_stored_view():
         assert len(set(src.image_index[views == v])) == 1
 
 
+def test_all_view_pairing_gives_every_grasp_in_every_view_frame():
+    paired = store_source(DEMO, ONE_SCENE)
+    every = store_source(DEMO, ONE_SCENE, views="all")
+    n_views = len(paired.images)
+    assert len(every) == n_views * len(paired)
+    assert np.bincount(every.image_index).tolist() == [len(paired)] * n_views
+    np.testing.assert_array_equal(np.sort(every.tags.label), np.sort(np.tile(paired.tags.label,
+                                                                             n_views)))  # fmt: skip
+    # the stored pairing is among the pairs: the same view row gives the same camera-frame vector
+    found = 0
+    for i in range(len(paired)):
+        rows = np.flatnonzero(every.image_index == paired.image_index[i])
+        d = (every.grasps[rows] - paired.grasps[i]).abs().max(dim=1).values.min()
+        found += bool(d < 1e-4)
+    assert found == len(paired)
+    # a grasp seen from two views differs in its camera-frame numbers
+    assert not np.allclose(every.grasps[0].numpy(), every.grasps[len(paired)].numpy())
+
+
+def test_an_unknown_view_pairing_is_refused():
+    from ddg.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="unknown view pairing 'some'; known: paired, all"):
+        store_source(DEMO, ONE_SCENE, views="some")
+
+
 def test_store_source_with_no_rows_is_one_clear_error():
     with pytest.raises(DatasetError, match="no grasps match"):
         store_source(DEMO, "class = 'dustpan'")

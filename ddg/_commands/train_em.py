@@ -6,7 +6,7 @@ import dataclasses
 from pathlib import Path
 from typing import Literal
 
-from ddg._commands._output import emit_json
+from ddg._commands._output import check_suffix, emit_json
 
 
 @dataclasses.dataclass
@@ -27,6 +27,10 @@ class TrainEm:
     """Store with the validation grasps (default: --data)."""
     val_where: str = "split = 'val'"
     """SQL filter of the validation grasps."""
+    views: Literal["paired", "all"] = "paired"
+    """Training pairs: each grasp with its stored view (the paper's data set), or with every kept
+    view of its scene in that view's camera frame (up to 20x the samples). Validation always
+    uses the stored pairing."""
     epochs: int = 30
     """Most epochs (early stopping on the validation loss usually ends sooner)."""
     batch_size: int = 64
@@ -51,8 +55,9 @@ class TrainEm:
         from ddg.em._store_source import index_hash, store_source
         from ddg.hands import load_hand
 
+        check_suffix(self.out, (".safetensors", ""), "safetensors weights and a .json sidecar")
         val_root = self.val_data or self.data
-        train = store_source(self.data, self.train_where)
+        train = store_source(self.data, self.train_where, views=self.views)
         val = store_source(val_root, self.val_where)
         config = EMConfig.for_hand(load_hand(self.hand), arch=self.arch, preset=self.preset)
         result = train_em(
@@ -70,7 +75,12 @@ class TrainEm:
         )
         meta = {
             "index_hash": index_hash(self.data, self.train_where),
-            "train": {"data": str(self.data), "where": self.train_where, "rows": len(train)},
+            "train": {
+                "data": str(self.data),
+                "where": self.train_where,
+                "rows": len(train),
+                "views": self.views,
+            },  # fmt: skip
             "val": {"data": str(val_root), "where": self.val_where, "rows": len(val)},
             "metrics": result.metrics(),
             "backbone_weights": str(self.backbone_weights) if self.backbone_weights else None,

@@ -5,6 +5,11 @@ view's EM image and its trajectory in that view's camera frame (step 7), exactly
 image is computed from the stored DDG depth PNG (``ddg.sensing.em_image_from_ddg``), the form
 the original data set also keeps, so a store imported from the original layout trains the same
 way. Images are made once per view and shared by every grasp paired with it.
+
+``views="all"`` pairs each grasp with every kept view of its scene instead: a grasp's outcome
+does not depend on the camera, so each (grasp, view) pair is a sample, with the grasp's world
+trajectory expressed in that view's camera frame as the store writes ``traj_cam``, up to 20×
+the pairs of the stored pairing. The stored pairing stays the default: it is the paper's data set.
 """
 
 from __future__ import annotations
@@ -16,9 +21,9 @@ import numpy as np
 
 from ddg.em._inputs import grasp_vector
 from ddg.em._sources import ArraySource
-from ddg.errors import DatasetError
+from ddg.errors import ConfigError, DatasetError
 
-__all__ = ["index_hash", "paired_rows", "store_source"]
+__all__ = ["VIEW_PAIRINGS", "index_hash", "paired_rows", "store_source"]
 
 
 def paired_rows(arrays: dict, grasp_ids, view_ids) -> tuple[np.ndarray, np.ndarray]:
@@ -32,15 +37,27 @@ def paired_rows(arrays: dict, grasp_ids, view_ids) -> tuple[np.ndarray, np.ndarr
     )
 
 
-def store_source(root: str | os.PathLike, where: str | None = None) -> ArraySource:
+VIEW_PAIRINGS: tuple[str, ...] = ("paired", "all")
+"""How :func:`store_source` pairs grasps with views: the stored view, or every kept view."""
+
+
+def store_source(
+    root: str | os.PathLike, where: str | None = None, views: str = "paired"
+) -> ArraySource:
     """An :class:`ArraySource` of the grasps of the store at ``root`` matching ``where`` (SQL).
 
     Labels: success → 1; failure and collided (with the table) → 0. Tags keep the outcome and
-    the generative model (lower-case, e.g. ``gm1``) for the paper's balancing policy.
+    the generative model (lower-case, e.g. ``gm1``) for the paper's balancing policy. ``views``
+    is ``"paired"`` (one sample per grasp, its stored view) or ``"all"`` (one sample per grasp
+    and kept view of its scene; see the module docstring).
     """
     from ddg.data import Dataset
+    from ddg.data._frames import to_frame
+    from ddg.geometry import invert
     from ddg.sensing import em_image_from_ddg
 
+    if views not in VIEW_PAIRINGS:
+        raise ConfigError(f"unknown view pairing {views!r}; known: {', '.join(VIEW_PAIRINGS)}")
     with Dataset.open(root) as ds:
         cols = ["grasp_id", "scene_id", "view_id", "grasp_type", "outcome", "gm"]
         rows = ds.grasps(where=where, columns=cols, order_by="grasp_id").to_pydict()
@@ -60,10 +77,19 @@ def store_source(root: str | os.PathLike, where: str | None = None) -> ArraySour
             first = len(images)
             for k, v in enumerate(a["views"]):
                 images.append(em_image_from_ddg(a["depth"][k], v.intrinsics))
-            image_index.extend((first + v_rows).tolist())
-            traj.extend(a["traj_cam"][g_rows])
-            types.extend(int(rows["grasp_type"][i]) for i in idx)
-            picked.extend(idx)
+            if views == "paired":
+                image_index.extend((first + v_rows).tolist())
+                traj.extend(a["traj_cam"][g_rows])
+                types.extend(int(rows["grasp_type"][i]) for i in idx)
+                picked.extend(idx)
+                continue
+            world = a["traj_world"][g_rows]
+            for k, v in enumerate(a["views"]):
+                image_index.extend([first + k] * len(idx))
+                T_cam_world = np.broadcast_to(invert(v.T_world_cam), (len(idx), 4, 4))
+                traj.extend(to_frame(world, T_cam_world).astype(np.float32))
+                types.extend(int(rows["grasp_type"][i]) for i in idx)
+                picked.extend(idx)
     grasps = grasp_vector(np.stack(traj), np.asarray(types))
     outcome = np.asarray(rows["outcome"], dtype=object)[picked].astype(str)
     gm = np.char.lower(np.asarray(rows["gm"], dtype=object)[picked].astype(str))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import logging
 import math
 import os
@@ -195,6 +196,10 @@ def train_em(
             unbalanced set merely by that prior, so we read "validation loss" under the
             training's balance. False: the plain loss.
         model: continue training this model instead of building one from ``config``.
+        backbone_weights: a local ImageNet weights file for the image trunk. Without one, no image
+            layer is frozen: the paper froze VGG's conv layers because they came pre-trained
+            (section "Evaluative Model Architecture"); frozen random layers would be a fixed
+            random projection that discards the image.
 
     Under an initialised ``torch.distributed`` process group the model is wrapped in
     DistributedDataParallel and each rank takes every world_size-th row of an epoch.
@@ -215,6 +220,9 @@ def train_em(
         )
     if fit_norm:
         config = config.with_norm(fit_input_norm(train_source, pool, seed=seed))
+    if model is None and backbone_weights is None and config.frozen_image_layers:
+        log.info("no backbone weights: training all image layers (freezing only pre-trained ones)")
+        config = dataclasses.replace(config, frozen_image_layers=0)
     if model is None:
         model = build_model(config, backbone_weights, seed=seed)
     else:
