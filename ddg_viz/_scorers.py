@@ -49,11 +49,21 @@ class Scorer:
             if key in self.cache:
                 self.cache.move_to_end(key)
                 return self.cache[key]
-            feats = self.ranker.image_features(bundle.em_image(int(view_id)))
+            feats = self.ranker.image_features(view_input(self.ranker, bundle, int(view_id)))
             self.cache[key] = feats
             while len(self.cache) > FEATURE_CACHE:
                 self.cache.popitem(last=False)
             return feats
+
+
+def view_input(ranker, bundle, view_id: int):
+    """What ``ranker`` reads from one view: the EM image (EM1-EM3) or the cloud (EM-G)."""
+    if getattr(ranker, "view_input", "image") == "cloud":
+        from ddg.em import EMGInput
+
+        v = bundle.view(view_id)
+        return EMGInput(bundle.cloud(view_id), v.T_world_cam, v.intrinsics)
+    return bundle.em_image(view_id)
 
 
 def gm_likelihood() -> Scorer:
@@ -76,12 +86,13 @@ def load_checkpoint_scorer(path: Path, hand: str) -> Scorer:
     """A scorer for an EM checkpoint (safetensors + JSON sidecar); HandError for another hand.
 
     Each candidate is scored on the view it is paired with, in that view's camera frame, from
-    the view's stored DDG depth PNG (``ddg.sensing.em_image_from_ddg``), as the EM was trained.
+    the view's stored DDG depth PNG (``ddg.sensing.em_image_from_ddg``) for EM1-EM3, or from
+    the view's stored cloud for EM-G, as the EM was trained.
     """
-    from ddg.em import EMRanker, load_checkpoint, to_camera_frame
+    from ddg.em import load_checkpoint, make_ranker, to_camera_frame
 
     model, config, _ = load_checkpoint(Path(path), hand=hand)
-    ranker = EMRanker(model, config)
+    ranker = make_ranker(model, config)
 
     def score(bundle, cands):
         out = np.zeros(len(cands), np.float64)

@@ -34,7 +34,7 @@ class EvalEm:
     def run(self) -> int:
         from ddg.data import sql_literal
         from ddg.data._scores import write_scores
-        from ddg.em import EMRanker, load_checkpoint, shipped_checkpoint
+        from ddg.em import load_checkpoint, make_ranker, shipped_checkpoint
         from ddg.eval import em_evaluation, plot_success_vs_rank
 
         if self.png:
@@ -42,7 +42,7 @@ class EvalEm:
         ckpt = self.em or shipped_checkpoint()
         model, config, _ = load_checkpoint(ckpt, hand=self.hand)
         where = self.where or f"split = {sql_literal(self.split)}"
-        report = em_evaluation(self.data, EMRanker(model, config), where, self.k,
+        report = em_evaluation(self.data, make_ranker(model, config), where, self.k,
                                progress=not self.json)  # fmt: skip
         report.summary["checkpoint"] = str(ckpt)
         if self.png:

@@ -17,8 +17,9 @@ class TrainEm:
     """Store with the training grasps."""
     out: Path
     """Checkpoint to write (.safetensors + JSON sidecar)."""
-    arch: Literal["em1", "em2", "em3"] = "em1"
-    """Architecture (paper section "The Generative Evaluative Architecture")."""
+    arch: Literal["em1", "em2", "em3", "emg"] = "em1"
+    """Architecture: em1-em3 (paper section "The Generative Evaluative Architecture"), or emg
+    (ours: the cloud read from the hand's frames; needs stored clouds)."""
     preset: Literal["paper", "lite"] = "lite"
     """paper: as published (VGG-16 / ResNet-50 at 224 px); lite: 1/8 width at 112 px, CPU-sized."""
     train_where: str = "split = 'train'"
@@ -35,10 +36,13 @@ class TrainEm:
     """Most epochs (early stopping on the validation loss usually ends sooner)."""
     batch_size: int = 64
     """Batch size."""
-    lr: float = 0.01
-    """Starting learning rate (paper: 0.01, halved every 5 epochs)."""
-    weight_decay: float = 0.0
-    """L2 penalty of SGD (the paper states none)."""
+    lr: float | None = None
+    """Starting learning rate (default: em1-em3 the paper's 0.01 for SGD, halved every 5 epochs;
+    emg 0.001 for Adam)."""
+    weight_decay: float | None = None
+    """L2 penalty (default: em1-em3 0, the paper states none; emg 1e-4)."""
+    max_views: int = 6
+    """emg with --views all: kept views each training grasp is paired with."""
     patience: int = 5
     """Epochs without a lower validation loss before training stops."""
     backbone_weights: Path | None = None
@@ -56,6 +60,8 @@ class TrainEm:
         from ddg.hands import load_hand
 
         check_suffix(self.out, (".safetensors", ""), "safetensors weights and a .json sidecar")
+        if self.arch == "emg":
+            return self._run_emg()
         val_root = self.val_data or self.data
         train = store_source(self.data, self.train_where, views=self.views)
         val = store_source(val_root, self.val_where)
@@ -66,8 +72,8 @@ class TrainEm:
             val,
             epochs=self.epochs,
             batch_size=self.batch_size,
-            lr=self.lr,
-            weight_decay=self.weight_decay,
+            lr=0.01 if self.lr is None else self.lr,
+            weight_decay=self.weight_decay or 0.0,
             patience=self.patience,
             seed=self.seed,
             backbone_weights=self.backbone_weights,
@@ -86,9 +92,43 @@ class TrainEm:
             "backbone_weights": str(self.backbone_weights) if self.backbone_weights else None,
         }
         path = save_checkpoint(self.out, result.model, result.config, meta)
+        return self._report(path, meta, result.best_epoch)
+
+    def _report(self, path, meta: dict, best_epoch: int) -> int:
         if self.json:
             emit_json({"checkpoint": str(path), **meta})
         else:
-            m = result.metrics()
-            print(f"wrote {path}; best epoch {result.best_epoch}: {m}")
+            m = {k: v for k, v in meta["metrics"].items() if k != "history"}
+            print(f"wrote {path}; best epoch {best_epoch}: {m}")
         return 0
+
+    def _run_emg(self) -> int:
+        from ddg.em import EMG, EMGConfig, emg_samples, save_checkpoint, train_emg
+        from ddg.em._store_source import index_hash
+        from ddg.hands import load_hand
+
+        val_root = self.val_data or self.data
+        model = EMG(EMGConfig.for_hand(load_hand(self.hand)))
+        progress = not self.json
+        pairing = "all" if self.views == "all" else "paired"
+        train = emg_samples(model, self.data, self.train_where, pairing, self.max_views,
+                            self.seed, progress)  # fmt: skip
+        val = emg_samples(model, val_root, self.val_where, "paired", progress=progress)
+        result = train_emg(model, train, val, epochs=self.epochs, batch_size=self.batch_size,
+                           lr=1e-3 if self.lr is None else self.lr,
+                           weight_decay=1e-4 if self.weight_decay is None else self.weight_decay,
+                           patience=self.patience, seed=self.seed, progress=progress)  # fmt: skip
+        meta = {
+            "index_hash": index_hash(self.data, self.train_where),
+            "train": {
+                "data": str(self.data),
+                "where": self.train_where,
+                "rows": len(train),
+                "views": self.views,
+                "max_views": self.max_views,
+            },  # fmt: skip
+            "val": {"data": str(val_root), "where": self.val_where, "rows": len(val)},
+            "metrics": result.metrics(),
+        }
+        path = save_checkpoint(self.out, result.model, result.model.config, meta)
+        return self._report(path, meta, result.best_epoch)

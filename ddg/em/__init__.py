@@ -4,16 +4,23 @@ Input: an EM image (224, 224, 3) float32 from ``ddg.sensing.em_image`` and a gra
 (280,) float32 — 10 camera-frame waypoints × [px, py, pz, qw, qx, qy, qz, 20 joints] flattened,
 then the 10-way grasp-type one-hot. Output: 2 logits [failure, success]; softmax gives the
 probability of success. ``preset="lite"`` keeps each structure at 1/8 width and 112 px.
+
+EM-G (``ddg.em.EMG``, ours) takes the same camera-frame grasp vectors but reads the view's object
+cloud from the hand's own frames instead of an image; ``make_ranker`` gives the right ranker
+for any loaded checkpoint.
 """
 
 from ddg.em._checkpoint import (
     CHECKPOINT_FORMAT,
     CHECKPOINT_VERSION,
     load_checkpoint,
+    make_ranker,
     save_checkpoint,
     sidecar_path,
 )
 from ddg.em._config import ARCHS, GRASP_DIM, N_TYPES, N_WAYPOINTS, PRESETS, EMConfig, InputNorm
+from ddg.em._emg import EMG, EMGConfig, EMGInput, EMGRanker, EMGView, emg_view
+from ddg.em._emg_train import EMGSamples, emg_samples, train_emg
 from ddg.em._inputs import (
     grasp_vector,
     image_tensor,
@@ -41,6 +48,12 @@ __all__ = [
     "EM1",
     "EM2",
     "EM3",
+    "EMG",
+    "EMGConfig",
+    "EMGInput",
+    "EMGRanker",
+    "EMGSamples",
+    "EMGView",
     "GRASP_DIM",
     "N_TYPES",
     "N_WAYPOINTS",
@@ -58,6 +71,10 @@ __all__ = [
     "ViewFeatures",
     "as_source",
     "build_model",
+    "emg_samples",
+    "emg_view",
+    "make_ranker",
+    "train_emg",
     "fit_input_norm",
     "grasp_vector",
     "image_tensor",

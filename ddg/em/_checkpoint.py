@@ -23,6 +23,7 @@ __all__ = [
     "CHECKPOINT_FORMAT",
     "CHECKPOINT_VERSION",
     "load_checkpoint",
+    "make_ranker",
     "save_checkpoint",
     "sidecar_path",
 ]
@@ -155,8 +156,14 @@ def load_checkpoint(
             f"checkpoint {wpath} was modified: its sha256 {digest[:12]}… differs from the "
             f"sidecar's {side['weights_sha256'][:12]}…; refusing to load it"
         )
-    config = EMConfig.from_dict(side["config"])
-    model = _ARCH[config.arch](config)  # weights follow; no init log
+    if side["arch"] == "emg":
+        from ddg.em._emg import EMG, EMGConfig
+
+        config = EMGConfig.from_dict(side["config"])
+        model = EMG(config)
+    else:
+        config = EMConfig.from_dict(side["config"])
+        model = _ARCH[config.arch](config)  # weights follow; no init log
     state = load_file(str(wpath))
     own = model.state_dict()
     missing, extra = sorted(set(own) - set(state)), sorted(set(state) - set(own))
@@ -173,3 +180,15 @@ def load_checkpoint(
         )
     model.load_state_dict(state, strict=True)
     return model.to(device).eval(), config, side
+
+
+def make_ranker(model, config=None):
+    """The ranker of a loaded model: ``EMGRanker`` for EM-G, ``EMRanker`` for EM1-EM3. Both
+    score camera-frame grasps on one view; ``ranker.view_input`` says what a view is for it
+    ("image": the EM image; "cloud": an ``EMGInput``)."""
+    from ddg.em._emg import EMG, EMGRanker
+    from ddg.em._ranker import EMRanker
+
+    if isinstance(model, EMG):
+        return EMGRanker(model, config)
+    return EMRanker(model, config)

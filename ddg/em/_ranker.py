@@ -30,6 +30,8 @@ class ViewFeatures:
 class EMRanker:
     """Scores many grasps on one view with one image pass (the model is put in eval mode).
 
+    ``view_input = "image"``: a view is its EM image (EM-G's ranker reads a cloud instead).
+
     Safe to share between threads: the one-view feature cache is guarded by a lock.
 
     Args:
@@ -38,6 +40,8 @@ class EMRanker:
         batch_size: grasps per head evaluation.
         device: where to run (default the model's).
     """
+
+    view_input = "image"
 
     def __init__(
         self,

@@ -23,7 +23,7 @@ from ddg.em._inputs import grasp_vector
 from ddg.em._sources import ArraySource
 from ddg.errors import ConfigError, DatasetError
 
-__all__ = ["VIEW_PAIRINGS", "index_hash", "paired_rows", "store_source"]
+__all__ = ["VIEW_PAIRINGS", "index_hash", "paired_rows", "store_source", "store_view_input"]
 
 
 def paired_rows(arrays: dict, grasp_ids, view_ids) -> tuple[np.ndarray, np.ndarray]:
@@ -39,6 +39,22 @@ def paired_rows(arrays: dict, grasp_ids, view_ids) -> tuple[np.ndarray, np.ndarr
 
 VIEW_PAIRINGS: tuple[str, ...] = ("paired", "all")
 """How :func:`store_source` pairs grasps with views: the stored view, or every kept view."""
+
+
+def store_view_input(ranker, arrays: dict, k: int):
+    """What ``ranker`` reads from view row ``k`` of a scene's ``Dataset.scene_arrays``: the EM
+    image from the stored DDG depth PNG (EM1-EM3, as training reads it) or an ``EMGInput`` of
+    the stored cloud (EM-G)."""
+    v = arrays["views"][k]
+    if getattr(ranker, "view_input", "image") == "cloud":
+        from ddg.em._emg import EMGInput
+
+        if arrays["clouds"] is None:
+            raise DatasetError(f"scene {arrays['row']['scene_id']} has no stored clouds for EM-G")
+        return EMGInput(arrays["clouds"][k], v.T_world_cam, v.intrinsics)
+    from ddg.sensing import em_image_from_ddg
+
+    return em_image_from_ddg(arrays["depth"][k], v.intrinsics)
 
 
 def store_source(

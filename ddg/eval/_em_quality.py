@@ -139,8 +139,7 @@ def em_evaluation(
     from tqdm.auto import tqdm
 
     from ddg.data import Dataset
-    from ddg.em._store_source import paired_rows
-    from ddg.sensing import em_image_from_ddg
+    from ddg.em._store_source import paired_rows, store_view_input
 
     cols = ["grasp_id", "scene_id", "view_id", "grasp_type", "outcome", "gm_rank"]
     with Dataset.open(root) as ds:
@@ -161,9 +160,9 @@ def em_evaluation(
             g_rows, v_rows = paired_rows(a, gid[sel], vid[sel])
             for k in np.unique(v_rows):  # one image pass per view
                 on = v_rows == k
-                image = em_image_from_ddg(a["depth"][k], a["views"][k].intrinsics)
+                view = scorer.image_features(store_view_input(scorer, a, int(k)))
                 traj = a["traj_cam"][g_rows[on]]
-                score[sel[on]] = scorer.score(scorer.image_features(image), traj, gtype[sel[on]])
+                score[sel[on]] = scorer.score(view, traj, gtype[sel[on]])
     success = outcome == "success"
     collided = outcome == "collided"
     summary = _summarise(sid, score, gm_rank, success, collided, k_max)

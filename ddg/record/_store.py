@@ -83,13 +83,12 @@ def _em_scores(ds, arrays: dict, rows: list[dict], local: np.ndarray, ckpt: Path
     view's stored DDG depth PNG (``em_image_from_ddg``), as ``ddg train-em`` trains on.
     """
     try:
-        from ddg.em import EMRanker, load_checkpoint
+        from ddg.em import load_checkpoint, make_ranker
+        from ddg.em._store_source import store_view_input
     except ImportError as exc:  # torch missing
         raise DdgError(f"--em {ckpt}: ddg.em cannot be imported ({exc})") from exc
-    from ddg.sensing import em_image_from_ddg
-
     model, config, _ = load_checkpoint(ckpt, hand=ds.info["hand"]["name"])
-    ranker = EMRanker(model, config)
+    ranker = make_ranker(model, config)
     views = [v.view_id for v in arrays["views"]]
     view_of = np.array([r["view_id"] for r in rows])
     types = np.array([r["grasp_type"] for r in rows])
@@ -99,11 +98,11 @@ def _em_scores(ds, arrays: dict, rows: list[dict], local: np.ndarray, ckpt: Path
         if int(v) not in views:
             continue  # the paired view was not kept: no image to score on
         k = views.index(int(v))
-        if arrays["em"] is not None:
-            img = np.asarray(arrays["em"][k], np.float32)
+        if arrays["em"] is not None and ranker.view_input == "image":
+            view = np.asarray(arrays["em"][k], np.float32)
         else:
-            img = em_image_from_ddg(arrays["depth"][k], arrays["views"][k].intrinsics)
-        out[sel] = ranker.score(img, arrays["traj_cam"][local[sel]], types[sel])
+            view = store_view_input(ranker, arrays, k)
+        out[sel] = ranker.score(view, arrays["traj_cam"][local[sel]], types[sel])
     return out
 
 

@@ -1,0 +1,208 @@
+"""Training EM-G on a store: features computed once per (grasp, view), then the MLP.
+
+Samples come from the store's kept views and their clouds (``ddg generate`` stores both). Each
+grasp of a training scene is paired with up to ``max_views`` kept views of its scene, seeded
+(a grasp's outcome does not depend on the camera, so each pair is a sample: the multi-view
+pairing of ``store_source(views="all")``); validation pairs each grasp with its stored view, as
+the data set does. Features (:meth:`EMG.features`) are deterministic in the grasp and the view,
+so they are computed once, one scene at a time, and kept as float16; only the MLP trains. The
+class balance and the colliding-grasp handling are the paper's (``SamplingPolicy``), drawn anew
+each epoch; early stopping on the class-balanced validation loss, as ``train_em``.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from ddg.em._emg import EMG, EMGInput, emg_view
+from ddg.em._sampling import SamplingPolicy
+from ddg.em._sources import SampleTags
+from ddg.errors import ConfigError, DatasetError
+
+__all__ = ["EMGSamples", "emg_samples", "train_emg"]
+
+
+@dataclass(eq=False)
+class EMGSamples:
+    """Precomputed EM-G features of (grasp, view) pairs."""
+
+    features: np.ndarray  # (N, F) float16
+    tags: SampleTags
+    grasp_id: np.ndarray  # (N,) int64
+    scene_id: np.ndarray  # (N,) str
+
+    def __len__(self) -> int:
+        return len(self.features)
+
+
+def emg_samples(
+    model: EMG,
+    root: str | os.PathLike,
+    where: str | None,
+    pairing: str = "all",
+    max_views: int = 6,
+    seed: int = 0,
+    progress: bool = True,
+) -> EMGSamples:
+    """Features of the grasps of ``root`` matching ``where`` (see the module docstring).
+
+    ``pairing``: "paired" (each grasp with its stored view) or "all" (with up to ``max_views``
+    kept views of its scene). Raises DatasetError for no rows or a store without clouds.
+    """
+    from ddg.data import Dataset
+    from ddg.data._frames import to_frame
+    from ddg.em._inputs import grasp_vector
+    from ddg.geometry import invert
+
+    if pairing not in ("paired", "all"):
+        raise ConfigError(f"unknown pairing {pairing!r}; known: paired, all")
+    rng = np.random.default_rng(seed)
+    feats, outcome, gm, gids, sids = [], [], [], [], []
+    with Dataset.open(root) as ds:
+        cols = ["grasp_id", "scene_id", "view_id", "grasp_type", "outcome", "gm"]
+        rows = ds.grasps(where=where, columns=cols, order_by="grasp_id").to_pydict()
+        if not rows["grasp_id"]:
+            raise DatasetError(f"{root}: no grasps match {where!r}; nothing to train on")
+        by_scene: dict[str, list[int]] = {}
+        for i, s in enumerate(rows["scene_id"]):
+            by_scene.setdefault(s, []).append(i)
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(by_scene), desc=f"EM-G features {os.path.basename(root)}",
+                       unit="scene")  # fmt: skip
+        for scene_id, idx in by_scene.items():
+            a = ds.scene_arrays(scene_id)
+            if a["clouds"] is None:
+                raise DatasetError(f"{root}: scene {scene_id} has no stored clouds; EM-G needs "
+                                   "them (ddg generate --cloud-voxel > 0)")  # fmt: skip
+            row_of = {int(g): k for k, g in enumerate(a["grasp_ids"])}
+            world = a["traj_world"][[row_of[int(rows["grasp_id"][i])] for i in idx]]
+            types = np.asarray([rows["grasp_type"][i] for i in idx])
+            views = list(range(len(a["views"])))
+            if pairing == "all":
+                pick = rng.permutation(views)[:max_views]
+                pairs = [(k, np.arange(len(idx))) for k in sorted(pick.tolist())]
+            else:
+                view_row = {int(v.view_id): k for k, v in enumerate(a["views"])}
+                vr = np.asarray([view_row[int(rows["view_id"][i])] for i in idx])
+                pairs = [(k, np.flatnonzero(vr == k)) for k in np.unique(vr).tolist()]
+            for k, sel in pairs:
+                v = a["views"][k]
+                ev = emg_view(EMGInput(a["clouds"][k], v.T_world_cam, v.intrinsics), model.config)
+                T = np.broadcast_to(invert(v.T_world_cam), (len(sel), 4, 4))
+                g = grasp_vector(to_frame(world[sel], T), types[sel], model.config.n_types)
+                with torch.no_grad():
+                    f = model.features(ev, torch.as_tensor(g, dtype=torch.float32))
+                feats.append(f.numpy().astype(np.float16))
+                for j in sel.tolist():
+                    i = idx[j]
+                    outcome.append(rows["outcome"][i])
+                    gm.append(str(rows["gm"][i]).lower())
+                    gids.append(int(rows["grasp_id"][i]))
+                    sids.append(scene_id)
+            if bar is not None:
+                bar.update(1)
+        if bar is not None:
+            bar.close()
+    return EMGSamples(np.concatenate(feats), SampleTags(np.asarray(outcome, str),
+                      np.asarray(gm, str)), np.asarray(gids, np.int64),
+                      np.asarray(sids, str))  # fmt: skip
+
+
+@dataclass
+class EMGTrainResult:
+    """The best-validation model, its per-epoch history and the metrics of that epoch."""
+
+    model: EMG
+    history: list[dict] = field(default_factory=list)
+    best_epoch: int = 0
+
+    def metrics(self) -> dict:
+        best = self.history[self.best_epoch - 1] if self.history else {}
+        return {"best_epoch": self.best_epoch, **best, "history": self.history}
+
+
+def _balanced_loss(logits: torch.Tensor, y: torch.Tensor) -> float:
+    per = F.cross_entropy(logits, y, reduction="none")
+    parts = [per[y == c].mean() for c in (0, 1) if (y == c).any()]
+    return float(sum(parts) / len(parts))
+
+
+def train_emg(
+    model: EMG,
+    train: EMGSamples,
+    val: EMGSamples,
+    epochs: int = 30,
+    batch_size: int = 256,
+    lr: float = 1e-3,
+    weight_decay: float = 1e-4,
+    patience: int = 5,
+    policy: SamplingPolicy | None = None,
+    seed: int = 0,
+    progress: bool = True,
+) -> EMGTrainResult:
+    """Train EM-G's MLP with Adam on precomputed features; returns the best-val-loss model.
+
+    Adam (lr 1e-3, weight decay 1e-4) is our choice for this small MLP; the balancing of each
+    epoch's rows is the paper's (``SamplingPolicy``), early stopping on the class-balanced
+    validation loss (as ``train_em``, see there for why).
+    """
+    if epochs < 1 or batch_size < 1 or lr <= 0 or patience < 1:
+        raise ConfigError("epochs, batch_size, lr and patience must be positive")
+    policy = policy or SamplingPolicy()
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    X = torch.from_numpy(train.features)
+    y = torch.from_numpy(train.tags.label.astype(np.int64))
+    vrows = policy.val_indices(val.tags)
+    Xv = torch.from_numpy(val.features[vrows].astype(np.float32))
+    yv = torch.from_numpy(val.tags.label[vrows].astype(np.int64))
+    opt = torch.optim.Adam(model.mlp.parameters(), lr=lr, weight_decay=weight_decay)
+    result = EMGTrainResult(model)
+    best, best_state, waited = math.inf, None, 0
+    for epoch in range(1, epochs + 1):
+        t0 = time.perf_counter()
+        pool = policy.train_indices(train.tags, rng)
+        pool = pool[rng.permutation(len(pool))]
+        model.train()
+        total, n = 0.0, 0
+        for s in range(0, len(pool), batch_size):
+            b = torch.from_numpy(pool[s : s + batch_size])
+            logits = model.head(X[b].float())
+            loss = F.cross_entropy(logits, y[b])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total, n = total + loss.item() * len(b), n + len(b)
+        model.eval()
+        with torch.no_grad():
+            lv = torch.cat([model.head(Xv[s : s + 4096]) for s in range(0, len(Xv), 4096)])
+        vloss = _balanced_loss(lv, yv)
+        acc = float(((lv.argmax(1) == yv).float()).mean())
+        rec = {"epoch": epoch, "train_loss": total / max(n, 1), "val_loss_balanced": vloss,
+               "val_accuracy": acc, "seconds": time.perf_counter() - t0}  # fmt: skip
+        result.history.append(rec)
+        if progress:
+            line = f"train {rec['train_loss']:.4f}  val (balanced) {vloss:.4f}  val acc {acc:.3f}"
+            print(f"EM-G epoch {epoch}: {line}  {rec['seconds']:.1f} s", flush=True)
+        if vloss < best - 1e-5:
+            best, best_state, waited = vloss, copy.deepcopy(model.state_dict()), 0
+            result.best_epoch = epoch
+        else:
+            waited += 1
+            if waited >= patience:
+                break
+    if best_state is not None:
+        model.load_state_dict(best_state)
+    model.eval()
+    return result
