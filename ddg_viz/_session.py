@@ -69,7 +69,9 @@ class Session:
         self.bundle: SceneBundle | None = None
         self.view_id: int | None = None
         self.candidates: Candidates | None = None
-        self.ranking = Ranking(scorer=layout.scorer or GM_LIKELIHOOD)
+        self.ranking = Ranking(
+            scorer=layout.scorer or getattr(app, "default_scorer", GM_LIKELIHOOD)
+        )
         self.selected: int | None = None
         self.events: list[str] = []
         from ddg_viz.panels import build_panels

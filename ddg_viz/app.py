@@ -72,6 +72,10 @@ class App:
                 self._error("EM checkpoint", f"{path.name} not loaded: {type(exc).__name__}: {exc}")
         if em and not checkpoints:
             log.info("no EM checkpoint at %s: ranking by GM likelihood only", em)
+        from ddg.em._shipped import DEFAULT_STEM
+
+        self.default_scorer = DEFAULT_STEM if DEFAULT_STEM in self._scorers else GM_LIKELIHOOD
+        """The ranker a page starts with when its layout names none: the shipped EM-G."""
         for sc in scorers or []:
             self._scorers[sc.name] = sc
         self._gm = None

@@ -28,9 +28,15 @@ def find_checkpoints(where: str | os.PathLike | None) -> list[Path]:
     return sorted(p for p in where.iterdir() if p.suffix in CHECKPOINT_SUFFIXES and p.is_file())
 
 
+DEFAULT_STEM = "emg"
+"""The shipped default evaluator: EM-G (its figures are in ``checkpoints/README.md``)."""
+
+
 def shipped_checkpoint() -> Path:
-    """The first shipped checkpoint (sorted by name); DdgError when none is installed."""
+    """The shipped default evaluator (``emg``), else the first shipped checkpoint by name;
+    DdgError when none is installed."""
     found = find_checkpoints(SHIPPED_DIR)
     if not found:
         raise DdgError(f"no EM checkpoint shipped in {SHIPPED_DIR}; pass one with --em")
-    return found[0]
+    preferred = [p for p in found if p.stem == DEFAULT_STEM]
+    return (preferred or found)[0]
