@@ -13,6 +13,7 @@ import tyro
 
 from ddg._commands.demo import Demo
 from ddg._commands.eval_em import EvalEm
+from ddg._commands.eval_gea import EvalGea
 from ddg._commands.eval_gm import EvalGm
 from ddg._commands.generate import Generate
 from ddg._commands.objects import Objects
@@ -29,6 +30,7 @@ __all__ = ["main"]
 Command = Union[  # noqa: UP007 (tyro reads the Annotated members of a typing.Union)
     Annotated[Demo, tyro.conf.subcommand("demo")],
     Annotated[EvalEm, tyro.conf.subcommand("eval-em")],
+    Annotated[EvalGea, tyro.conf.subcommand("eval-gea")],
     Annotated[EvalGm, tyro.conf.subcommand("eval-gm")],
     Annotated[Generate, tyro.conf.subcommand("generate")],
     Annotated[Objects, tyro.conf.subcommand("objects")],

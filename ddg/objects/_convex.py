@@ -14,8 +14,9 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import multiprocessing as mp
 import os
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -134,37 +135,36 @@ def cache_key(mesh: trimesh.Trimesh, params: dict) -> str:
     return h.hexdigest()
 
 
-def _coacd_child(conn, v, f, kw) -> None:
-    import coacd
-
-    coacd.set_log_level("error")
-    out = coacd.run_coacd(coacd.Mesh(v, f), **kw)
-    conn.send([np.asarray(pv, dtype=np.float64) for pv, _ in out])
-    conn.close()
+_CHILD = """
+import json, sys
+import numpy as np
+import coacd
+coacd.set_log_level("error")
+a = np.load(sys.argv[1])
+out = coacd.run_coacd(coacd.Mesh(a["v"], a["f"]), **json.loads(sys.argv[3]))
+np.savez(sys.argv[2], *[np.asarray(pv, dtype=np.float64) for pv, _ in out])
+"""
 
 
 def _coacd_isolated(mesh: trimesh.Trimesh, kw: dict, timeout_s: float = 20.0) -> list[np.ndarray]:
-    """Run CoACD in a forked child: it can abort() on odd inputs, which must not kill us."""
-    ctx = mp.get_context("fork")
-    recv, send = ctx.Pipe(duplex=False)
-    v = np.asarray(mesh.vertices, dtype=np.float64)
-    f = np.asarray(mesh.faces, dtype=np.int64)
-    proc = ctx.Process(target=_coacd_child, args=(send, v, f, kw), daemon=True)
-    proc.start()
-    send.close()
-    try:
-        if recv.poll(timeout_s):
-            try:
-                return recv.recv()
-            except EOFError:
-                pass
-    finally:
-        proc.join(5.0)
-        if proc.is_alive():
-            proc.kill()
-            proc.join()
-        recv.close()
-    raise MeshError(f"CoACD failed (exit code {proc.exitcode}) with {kw}")
+    """Run CoACD in a fresh interpreter: it can abort() on odd inputs, which must not kill us.
+
+    A fresh process (about 0.1 s to start), not a fork: a fork of a process whose torch or OpenMP
+    thread pool is running deadlocks in the child, and a spawn context would re-import the
+    caller's main module.
+    """
+    with tempfile.TemporaryDirectory(prefix="ddg-coacd-") as tmp:
+        src, dst = Path(tmp) / "in.npz", Path(tmp) / "out.npz"
+        np.savez(src, v=np.asarray(mesh.vertices, np.float64), f=np.asarray(mesh.faces, np.int64))
+        try:
+            argv = [sys.executable, "-c", _CHILD, str(src), str(dst), json.dumps(kw)]
+            proc = subprocess.run(argv, capture_output=True, timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            raise MeshError(f"CoACD timed out after {timeout_s:g} s with {kw}") from None
+        if proc.returncode != 0 or not dst.is_file():
+            raise MeshError(f"CoACD failed (exit code {proc.returncode}) with {kw}")
+        with np.load(dst) as out:
+            return [out[k] for k in out.files]
 
 
 def _bisect(piece: trimesh.Trimesh) -> list[trimesh.Trimesh]:
