@@ -56,7 +56,7 @@ class TrainEm:
 
     def run(self) -> int:
         from ddg.em import EMConfig, save_checkpoint, train_em
-        from ddg.em._store_source import index_hash, store_source
+        from ddg.em._store_source import store_source
         from ddg.hands import load_hand
 
         check_suffix(self.out, (".safetensors", ""), "safetensors weights and a .json sidecar")
@@ -79,20 +79,27 @@ class TrainEm:
             backbone_weights=self.backbone_weights,
             progress=not self.json,
         )
-        meta = {
+        meta = self._meta(len(train), val_root, len(val), result.metrics())
+        meta["backbone_weights"] = str(self.backbone_weights) if self.backbone_weights else None
+        path = save_checkpoint(self.out, result.model, result.config, meta)
+        return self._report(path, meta, result.best_epoch)
+
+    def _meta(self, n_train: int, val_root: Path, n_val: int, metrics: dict, **train) -> dict:
+        """The checkpoint sidecar's record of what was trained on (``train``: extra fields)."""
+        from ddg.em._store_source import index_hash
+
+        return {
             "index_hash": index_hash(self.data, self.train_where),
             "train": {
                 "data": str(self.data),
                 "where": self.train_where,
-                "rows": len(train),
+                "rows": n_train,
                 "views": self.views,
+                **train,
             },  # fmt: skip
-            "val": {"data": str(val_root), "where": self.val_where, "rows": len(val)},
-            "metrics": result.metrics(),
-            "backbone_weights": str(self.backbone_weights) if self.backbone_weights else None,
+            "val": {"data": str(val_root), "where": self.val_where, "rows": n_val},
+            "metrics": metrics,
         }
-        path = save_checkpoint(self.out, result.model, result.config, meta)
-        return self._report(path, meta, result.best_epoch)
 
     def _report(self, path, meta: dict, best_epoch: int) -> int:
         if self.json:
@@ -104,31 +111,19 @@ class TrainEm:
 
     def _run_emg(self) -> int:
         from ddg.em import EMG, EMGConfig, emg_samples, save_checkpoint, train_emg
-        from ddg.em._store_source import index_hash
         from ddg.hands import load_hand
 
         val_root = self.val_data or self.data
         model = EMG(EMGConfig.for_hand(load_hand(self.hand)))
         progress = not self.json
-        pairing = "all" if self.views == "all" else "paired"
-        train = emg_samples(model, self.data, self.train_where, pairing, self.max_views,
+        train = emg_samples(model, self.data, self.train_where, self.views, self.max_views,
                             self.seed, progress)  # fmt: skip
         val = emg_samples(model, val_root, self.val_where, "paired", progress=progress)
         result = train_emg(model, train, val, epochs=self.epochs, batch_size=self.batch_size,
                            lr=1e-3 if self.lr is None else self.lr,
                            weight_decay=1e-4 if self.weight_decay is None else self.weight_decay,
                            patience=self.patience, seed=self.seed, progress=progress)  # fmt: skip
-        meta = {
-            "index_hash": index_hash(self.data, self.train_where),
-            "train": {
-                "data": str(self.data),
-                "where": self.train_where,
-                "rows": len(train),
-                "views": self.views,
-                "max_views": self.max_views,
-            },  # fmt: skip
-            "val": {"data": str(val_root), "where": self.val_where, "rows": len(val)},
-            "metrics": result.metrics(),
-        }
+        meta = self._meta(len(train), val_root, len(val), result.metrics(),
+                          max_views=self.max_views)  # fmt: skip
         path = save_checkpoint(self.out, result.model, result.model.config, meta)
         return self._report(path, meta, result.best_epoch)

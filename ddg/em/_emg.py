@@ -265,12 +265,14 @@ class EMG(nn.Module):
         c = self.config
         ww = self.world_waypoints(view, grasp)
         last = c.n_waypoints - 1
-        T_links = fk_torch(self.hand, ww[:, last])  # (M, L, 4, 4)
+        # one FK pass over the grasp waypoint and the approach waypoints: (M, 1 + A, L, 4, 4)
+        T_all = fk_torch(self.hand, ww[:, [last, *c.approach_waypoints]])
+        T_links = T_all[:, 0]
         T_b = T_links[:, self.basis_link]  # (M, B, 4, 4)
         pts = [(T_b[..., :3, :3] @ self.basis[None, :, :, None])[..., 0] + T_b[..., :3, 3]]
         palm = self.basis[self.palm_rows]
-        for k in c.approach_waypoints:
-            T_p = fk_torch(self.hand, ww[:, k])[:, self.palm_link]  # (M, 4, 4)
+        for a in range(len(c.approach_waypoints)):
+            T_p = T_all[:, 1 + a, self.palm_link]  # (M, 4, 4)
             pts.append(
                 (T_p[:, None, :3, :3] @ palm[None, :, :, None])[..., 0] + T_p[:, None, :3, 3]
             )

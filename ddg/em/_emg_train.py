@@ -58,9 +58,8 @@ def emg_samples(
     kept views of its scene). Raises DatasetError for no rows or a store without clouds.
     """
     from ddg.data import Dataset
-    from ddg.data._frames import to_frame
     from ddg.em._inputs import grasp_vector
-    from ddg.geometry import invert
+    from ddg.em._store_source import in_view_frame, paired_rows
 
     if pairing not in ("paired", "all"):
         raise ConfigError(f"unknown pairing {pairing!r}; known: paired, all")
@@ -85,22 +84,21 @@ def emg_samples(
             if a["clouds"] is None:
                 raise DatasetError(f"{root}: scene {scene_id} has no stored clouds; EM-G needs "
                                    "them (ddg generate --cloud-voxel > 0)")  # fmt: skip
-            row_of = {int(g): k for k, g in enumerate(a["grasp_ids"])}
-            world = a["traj_world"][[row_of[int(rows["grasp_id"][i])] for i in idx]]
+            g_rows, v_rows = paired_rows(
+                a, [rows["grasp_id"][i] for i in idx], [rows["view_id"][i] for i in idx]
+            )
+            world = a["traj_world"][g_rows]
             types = np.asarray([rows["grasp_type"][i] for i in idx])
             views = list(range(len(a["views"])))
             if pairing == "all":
                 pick = rng.permutation(views)[:max_views]
                 pairs = [(k, np.arange(len(idx))) for k in sorted(pick.tolist())]
             else:
-                view_row = {int(v.view_id): k for k, v in enumerate(a["views"])}
-                vr = np.asarray([view_row[int(rows["view_id"][i])] for i in idx])
-                pairs = [(k, np.flatnonzero(vr == k)) for k in np.unique(vr).tolist()]
+                pairs = [(k, np.flatnonzero(v_rows == k)) for k in np.unique(v_rows).tolist()]
             for k, sel in pairs:
                 v = a["views"][k]
                 ev = emg_view(EMGInput(a["clouds"][k], v.T_world_cam, v.intrinsics), model.config)
-                T = np.broadcast_to(invert(v.T_world_cam), (len(sel), 4, 4))
-                g = grasp_vector(to_frame(world[sel], T), types[sel], model.config.n_types)
+                g = grasp_vector(in_view_frame(world[sel], v), types[sel], model.config.n_types)
                 with torch.no_grad():
                     f = model.features(ev, torch.as_tensor(g, dtype=torch.float32))
                 feats.append(f.numpy().astype(np.float16))

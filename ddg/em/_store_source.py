@@ -23,7 +23,14 @@ from ddg.em._inputs import grasp_vector
 from ddg.em._sources import ArraySource
 from ddg.errors import ConfigError, DatasetError
 
-__all__ = ["VIEW_PAIRINGS", "index_hash", "paired_rows", "store_source", "store_view_input"]
+__all__ = [
+    "VIEW_PAIRINGS",
+    "in_view_frame",
+    "index_hash",
+    "paired_rows",
+    "store_source",
+    "store_view_input",
+]
 
 
 def paired_rows(arrays: dict, grasp_ids, view_ids) -> tuple[np.ndarray, np.ndarray]:
@@ -39,6 +46,16 @@ def paired_rows(arrays: dict, grasp_ids, view_ids) -> tuple[np.ndarray, np.ndarr
 
 VIEW_PAIRINGS: tuple[str, ...] = ("paired", "all")
 """How :func:`store_source` pairs grasps with views: the stored view, or every kept view."""
+
+
+def in_view_frame(traj_world: np.ndarray, view) -> np.ndarray:
+    """World trajectories (N, 10, 7 + D) in ``view``'s camera frame, float32, exactly as the
+    store writes ``traj_cam`` for the view a grasp is paired with."""
+    from ddg.data._frames import to_frame
+    from ddg.geometry import invert
+
+    T_cam_world = np.broadcast_to(invert(view.T_world_cam), (len(traj_world), 4, 4))
+    return to_frame(traj_world, T_cam_world).astype(np.float32)
 
 
 def store_view_input(ranker, arrays: dict, k: int):
@@ -68,8 +85,6 @@ def store_source(
     and kept view of its scene; see the module docstring).
     """
     from ddg.data import Dataset
-    from ddg.data._frames import to_frame
-    from ddg.geometry import invert
     from ddg.sensing import em_image_from_ddg
 
     if views not in VIEW_PAIRINGS:
@@ -102,8 +117,7 @@ def store_source(
             world = a["traj_world"][g_rows]
             for k, v in enumerate(a["views"]):
                 image_index.extend([first + k] * len(idx))
-                T_cam_world = np.broadcast_to(invert(v.T_world_cam), (len(idx), 4, 4))
-                traj.extend(to_frame(world, T_cam_world).astype(np.float32))
+                traj.extend(in_view_frame(world, v))
                 types.extend(int(rows["grasp_type"][i]) for i in idx)
                 picked.extend(idx)
     grasps = grasp_vector(np.stack(traj), np.asarray(types))
