@@ -173,11 +173,11 @@ def _cap_holes(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, int]:
     return capped, len(cycles)
 
 
-def _union(mesh: trimesh.Trimesh) -> trimesh.Trimesh | None:
-    """One solid from the closed shells of ``mesh`` (manifold3d union); None if one is not."""
+def _union(mesh: trimesh.Trimesh, shells: list[trimesh.Trimesh]) -> trimesh.Trimesh | None:
+    """One solid from ``shells``, the closed shells of ``mesh`` (manifold3d union); None if one
+    is not closed."""
     import manifold3d
 
-    shells = mesh.split(only_watertight=False)
     if len(shells) == 1:
         return mesh if _is_solid(mesh) else None
     solids = []
@@ -330,8 +330,9 @@ def repair_mesh(mesh: trimesh.Trimesh, name: str = "mesh") -> tuple[trimesh.Trim
         capped = _outward(capped)
         if holes:
             steps.append(f"capped {holes} hole{'s' * (holes != 1)}")
-        n_shells = len(capped.split(only_watertight=False))
-        result = _union(capped)
+        shells = capped.split(only_watertight=False)
+        n_shells = len(shells)
+        result = _union(capped, shells)
         stage = "caps"
         if result is not None and n_shells > 1:
             steps.append(f"united {n_shells} shells")
