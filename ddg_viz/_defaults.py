@@ -18,6 +18,9 @@ HOST = "127.0.0.1"
 PORT = 8080
 HAND = "dlr2"
 
+PANEL_WIDTH = 500
+"""Pixels of the docked control panel: room for the Browse table and the Compare ranks."""
+
 TOP_K = 10
 """Candidate hands drawn by default (the paper's per-type count)."""
 

@@ -9,7 +9,9 @@ from pathlib import Path
 from ddg.errors import ConfigError
 from ddg_viz._defaults import LAYOUTS
 
-PANELS = ("browse", "scene", "gm", "rank", "replay", "tune", "record")
+PANELS = ("browse", "scene", "gm", "compare", "replay", "tune", "record")
+ALIASES = {"rank": "compare"}
+"""Panel names of earlier layouts: ``rank`` is now the Compare workspace."""
 LAYERS = ("object_mesh", "cloud", "frustums", "candidates", "densities", "replay", "contacts")
 CLOUD_COLOURS = ("depth", "curvature", "normal")
 CANDIDATE_COLOURS = ("likelihood", "em", "outcome")
@@ -21,7 +23,7 @@ class Layout:
 
     name: str = "default"
     description: str = ""
-    open: tuple[str, ...] = ("browse", "scene", "gm")
+    open: tuple[str, ...] = ("scene", "gm", "browse")
     layers: dict[str, bool] = dataclasses.field(
         default_factory=lambda: {n: n != "object_mesh" and n != "densities" for n in LAYERS}
     )
@@ -77,7 +79,7 @@ def load_layout(name_or_path: str | None, folder: Path = LAYOUTS) -> Layout:
     return Layout(
         name=d.get("name", path.stem),
         description=d.get("description", ""),
-        open=tuple(d.get("panels", {}).get("open", base.open)),
+        open=tuple(ALIASES.get(n, n) for n in d.get("panels", {}).get("open", base.open)),
         layers=layers,
         cloud_colour=col.get("cloud", base.cloud_colour),
         candidate_colour=col.get("candidates", base.candidate_colour),

@@ -126,6 +126,21 @@ class SceneBundle:
         m = self.object_mesh_local
         return None if m is None else m.copy().apply_transform(self.scene.T_world_object)
 
+    def object_extent(self) -> tuple[np.ndarray, float]:
+        """(centre (3,), radius) of the object in the world: its mesh's bounds, else the first
+        view's cloud, else a 5 cm ball at the scene's position."""
+        m = self.object_mesh
+        if m is not None:
+            lo, hi = m.bounds
+        elif self.views and len(self.cloud(self.view_ids[0])):
+            pts = self.cloud(self.view_ids[0])
+            lo, hi = pts.min(axis=0), pts.max(axis=0)
+        else:
+            c = np.asarray(self.row["position"], np.float64)
+            return c, 0.05
+        lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+        return (lo + hi) / 2, float(np.linalg.norm(hi - lo) / 2)
+
     @property
     def view_ids(self) -> list[int]:
         return [v.view_id for v in self.views]

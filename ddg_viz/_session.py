@@ -3,6 +3,10 @@
 Each connected client gets one :class:`Session`; its panels draw into that client's own GUI
 and scene (``client.gui`` / ``client.scene``), so two pages never share a selection. Nothing
 here is a module global.
+
+The page is a header (what you can do here, the current selection, the layout picker) above
+one tab per workspace (:data:`WORKSPACES`); the workspace the layout is for comes first, as
+viser opens a tab group on its first tab and offers no way to switch tabs from the server.
 """
 
 from __future__ import annotations
@@ -20,6 +24,26 @@ from ddg_viz._scene_data import Candidates, SceneBundle
 from ddg_viz._scorers import GM_LIKELIHOOD
 
 log = logging.getLogger("ddg_viz")
+
+WORKSPACES = ("Browse", "Scene", "Compare", "Replay", "Tune", "Record")
+PANEL_TAB = {
+    "browse": "Browse",
+    "scene": "Scene",
+    "gm": "Scene",
+    "compare": "Compare",
+    "replay": "Replay",
+    "tune": "Tune",
+    "record": "Record",
+}
+"""The workspace tab each panel (``Layout.open`` names) draws into."""
+MAX_NOTICES = 3
+"""Notifications kept on screen; an older one closes when a newer one opens."""
+WELCOME = (
+    "**ddg-viz** · browse the store's grasps (*Browse*), look at a scene's cloud and the GM's "
+    "candidates (*Scene*), compare GM and EM rankings (*Compare*), replay a trial (*Replay*), "
+    "tune a grasp against the EM (*Tune*) and save a recording (*Record*).  \n"
+    "Click a hand in 3D or a row in *Browse* to select a grasp; its trial replays in 3D."
+)
 
 
 class ServerApi:
@@ -74,9 +98,66 @@ class Session:
         )
         self.selected: int | None = None
         self.events: list[str] = []
+        self._notes: list = []
+        self._build_page()
+
+    def _build_page(self) -> None:
+        """The header, one tab per workspace and the panels, for the current layout."""
         from ddg_viz.panels import build_panels
 
+        gui = self.api.gui
+        self.gui_header = gui.add_markdown(WELCOME)
+        self.gui_selection = gui.add_markdown("*No scene open.*")
+        names = self.app.layout_names() if hasattr(self.app, "layout_names") else []
+        current = self.layout.name if self.layout.name in names else None
+        self.gui_layout = gui.add_dropdown(
+            "Layout",
+            names or [self.layout.name],
+            initial_value=current or (names[0] if names else self.layout.name),
+            hint="viewer presets from layouts/: open workspace, layers, colours, camera",
+        )
+        self.gui_layout.on_update(self._on_layout)
+        self.gui_tabs = gui.add_tab_group()
+        first = [PANEL_TAB[k] for k in self.layout.open if k in PANEL_TAB]
+        order = list(dict.fromkeys([*first, *WORKSPACES]))
+        self.tabs = {name: self.gui_tabs.add_tab(name) for name in order}
         self.panels = build_panels(self)
+
+    def tab(self, name: str):
+        """The tab handle of a workspace (a context manager for adding widgets)."""
+        return self.tabs[name]
+
+    def _on_layout(self, event) -> None:
+        if event.client is None or self.gui_layout.value == self.layout.name:
+            return
+        self.guard("Layout", self.apply_layout, self.gui_layout.value)
+
+    def apply_layout(self, name: str) -> None:
+        """Rebuild this page for another layout, keeping the open scene, view and grasp."""
+        from ddg_viz._layout import load_layout
+
+        layout = load_layout(name)
+        with self.lock:
+            scene_id = self.bundle.scene_id if self.bundle is not None else None
+            view, grasp = self.view_id, self.selected_grasp_id()
+            for p in self.panels.values():
+                p.close()
+            self.gui_header.remove()
+            self.gui_selection.remove()
+            self.gui_layout.remove()
+            self.gui_tabs.remove()
+            self.api.scene.reset()
+            self.layout = layout
+            self.ranking = Ranking(scorer=layout.scorer or self.ranking.scorer)
+            self.bundle, self.candidates, self.selected = None, None, None
+            self._build_page()
+            self.events.append(f"layout {layout.name}")
+            if scene_id is not None:
+                self.open_scene(scene_id)
+                if view is not None and view in self.bundle.view_ids:
+                    self.select_view(view)
+                if grasp is not None:
+                    self.open_grasp(grasp)
 
     # -- messages ----------------------------------------------------------------------------
 
@@ -85,11 +166,17 @@ class Session:
         self.notices.append(Notice(title, body, error))
         (log.error if error else log.info)("[client %s] %s: %s", self.client_id, title, body)
         try:
-            self.api.add_notification(
-                title,
-                body,
-                color="red" if error else "blue",
-                auto_close_seconds=None if error else 6.0,
+            while len(self._notes) >= MAX_NOTICES:  # the oldest closes: they never pile up
+                old = self._notes.pop(0)
+                if old is not None:
+                    old.remove()
+            self._notes.append(
+                self.api.add_notification(
+                    title,
+                    body,
+                    color="red" if error else "blue",
+                    auto_close_seconds=20.0 if error else 6.0,
+                )
             )
         except Exception:  # noqa: BLE001 - a closed page must not take the callback down
             log.debug("notification to client %s failed", self.client_id)
@@ -120,13 +207,105 @@ class Session:
             with self.api.atomic():
                 for p in self.panels.values():
                     p.on_scene()
+            self.frame_camera()
+            self.show_selection()
+
+    def frame_camera(self) -> None:
+        """Point this page's camera at the object, from the layout's viewing direction, at a
+        distance that makes the object about half the view's height."""
+        cam = getattr(self.api, "camera", None)
+        if cam is None or self.bundle is None:
+            return
+        centre, radius = self.bundle.object_extent()
+        lay = self.layout
+        d = np.asarray(lay.camera_position, np.float64) - np.asarray(lay.camera_look_at)
+        d = d / max(float(np.linalg.norm(d)), 1e-9)
+        dist = max(4.0 * radius, 0.18)
+        with self.api.atomic():
+            cam.look_at = tuple(centre)
+            cam.position = tuple(centre + d * dist)
+
+    def selected_grasp_id(self) -> int | None:
+        """The store id of the selected candidate (None: none selected, or a live proposal)."""
+        if self.selected is None or self.candidates is None:
+            return None
+        gid = int(self.candidates.grasp_id[self.selected])
+        return gid if gid >= 0 else None
+
+    def open_grasp(self, grasp_id: int, play: bool = False) -> int:
+        """Open a stored grasp's scene (if not open), select it, optionally play its trial;
+        returns the candidate index."""
+        ds = self.app.require_dataset()
+        with self.lock:
+            ids = None if self.candidates is None else [int(i) for i in self.candidates.grasp_id]
+            if ids is None or int(grasp_id) not in ids:
+                t = ds.grasps(f"grasp_id = {int(grasp_id)}", ["scene_id"], limit=1)
+                if t.num_rows == 0:
+                    raise DdgError(f"no grasp {grasp_id} in the store")
+                self.open_scene(t.column("scene_id")[0].as_py())
+                ids = [int(i) for i in self.candidates.grasp_id]
+            if int(grasp_id) not in ids:
+                raise DdgError(f"grasp {grasp_id} is in the index but not in its scene's arrays")
+            i = ids.index(int(grasp_id))
+            self.select_candidate(i)
+        if play:
+            replay = self.panels.get("replay")
+            if replay is not None and replay.recording is not None:
+                self.guard("Play", replay.play)
+        return i
+
+    def state(self) -> dict:
+        """What this page shows, enough to resume it after a reload (``resume``)."""
+        browse = self.panels.get("browse")
+        return {
+            "layout": self.layout.name,
+            "scene_id": self.bundle.scene_id if self.bundle is not None else None,
+            "view_id": self.view_id,
+            "grasp_id": self.selected_grasp_id(),
+            "scorer": self.ranking.scorer,
+            "filters": dict(getattr(browse, "filters", {}) or {}),
+        }
+
+    def resume(self, state: dict) -> None:
+        """Open what :meth:`state` described (a reload lands where the page was)."""
+        browse = self.panels.get("browse")
+        if browse is not None and state.get("filters") and hasattr(browse, "set_filters"):
+            browse.set_filters(state["filters"])
+        if state.get("scorer") in self.app.scorer_names():
+            self.ranking.scorer = state["scorer"]
+        self.open_scene(state["scene_id"])
+        if state.get("view_id") in (self.bundle.view_ids if self.bundle else []):
+            self.select_view(int(state["view_id"]))
+        if state.get("grasp_id") is not None:
+            self.open_grasp(int(state["grasp_id"]))
+        self.notify("Resumed", f"where the last page left off: scene {state['scene_id']}")
+
+    def show_selection(self) -> None:
+        """The header's one-line summary of what this page shows now."""
+        b, c = self.bundle, self.candidates
+        if b is None:
+            self.gui_selection.content = "*No scene open.*"
+            return
+        parts = [f"scene `{b.scene_id}` ({b.row['class']})", f"view {self.view_id}"]
+        if c is not None:
+            parts.append(f"{len(c)} candidates ({c.source}) · ranked by **{self.ranking.scorer}**")
+        i = self.selected
+        if i is not None and c is not None:
+            out = c.outcome[i] or "unsimulated"
+            gid = int(c.grasp_id[i])
+            name = f"grasp {gid}" if gid >= 0 else "proposal"
+            parts.append(f"selected **#{i}** ({name}, {c.type_name(i)}, {out})")
+        self.gui_selection.content = " · ".join(parts)
 
     def select_view(self, view_id: int) -> None:
         with self.lock:
             if self.bundle is None or view_id not in self.bundle.view_ids:
                 raise DdgError(f"view {view_id} is not a kept view of this scene")
             self.view_id = int(view_id)
-            self.panels["scene"].draw_cloud()
+            self.events.append(f"view {view_id}")
+            for p in self.panels.values():
+                p.on_view()
+            self.show_selection()
 
     def set_candidates(self, cands: Candidates, redraw: bool = True) -> None:
         with self.lock:
@@ -162,6 +341,7 @@ class Session:
                 with self.api.atomic():
                     for p in self.panels.values():
                         p.on_rank()
+                self.show_selection()
 
     def top(self, k: int | None = None) -> np.ndarray:
         """Indices of the top-k candidates under the current ranking."""
@@ -178,6 +358,7 @@ class Session:
             self.events.append(f"select {i}")
             for p in self.panels.values():
                 p.on_select()
+            self.show_selection()
 
     def candidate_facts(self, i: int) -> dict:
         c, r = self.candidates, self.ranking

@@ -81,6 +81,8 @@ class App:
         self._gm = None
         self._gm_lock = threading.Lock()
         self.sessions: dict[int, Session] = {}
+        self.last_state: dict | None = None
+        """What the last closed page showed (``Session.state``): a reload resumes there."""
         self.server = None
         if serve:
             self._serve(host, port)
@@ -139,6 +141,8 @@ class App:
         self.server.scene.set_up_direction("+z")
         self.server.initial_camera.position = self.layout.camera_position
         self.server.initial_camera.look_at = self.layout.camera_look_at
+        self.server.gui.configure_theme(control_width="large", show_share_button=False)
+        self.server.gui.main_panel.set_width(D.PANEL_WIDTH)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
 
@@ -149,11 +153,33 @@ class App:
             session.notify(title, body, error=True)
         if self.dataset is None and not self.errors:
             session.notify("Data", self.data_error or "no data", error=True)
+        if self.dataset is not None:
+            session.guard("Open", self._first_scene, session)
+
+    def _first_scene(self, session: Session) -> None:
+        """A new page opens a scene at once: the one the last closed page showed (a reload
+        resumes there, grasp included), else the first scene of the Browse list."""
+        last = self.last_state
+        if last and last.get("scene_id"):
+            try:
+                session.resume(last)
+                return
+            except DdgError as exc:  # the store changed under it: start fresh
+                log.info("not resuming %s: %s", last, exc)
+        ids = session.panels["browse"].scene_ids if "browse" in session.panels else []
+        if ids:
+            session.open_scene(ids[0])
 
     def _disconnect(self, client) -> None:
         s = self.sessions.pop(client.client_id, None)
         if s is not None:
+            if s.bundle is not None:
+                self.last_state = s.state()
             s.close()
+
+    def layout_names(self) -> list[str]:
+        """The layouts a page can switch to (``layouts/*.toml``), this server's own first."""
+        return list(dict.fromkeys([self.layout.name, *available()]))
 
     # -- what sessions use -------------------------------------------------------------------
 

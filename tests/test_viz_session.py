@@ -97,7 +97,7 @@ def test_select_grasp_loads_replay_and_plays(app):
 def test_em_checkpoint_is_offered_as_a_ranker(app):
     s = app.session_for_test()
     assert "em1_lite" in app.scorer_names() and app.scorer("em1_lite").tunable
-    assert "em1_lite" in s.panels["rank"].gui_scorer.options
+    assert "em1_lite" in s.panels["compare"].gui_scorer.options
 
 
 def test_rerank_with_em_checkpoint_scores_each_grasp_on_its_view(app):
@@ -118,7 +118,7 @@ def test_rerank_with_em_checkpoint_scores_each_grasp_on_its_view(app):
     )
     np.testing.assert_allclose(r.scores[sel], direct, rtol=1e-5)
     assert s.candidate_facts(0)["em_score"] == pytest.approx(r.scores[0])
-    assert np.isfinite(s.panels["rank"].curves["optimal"][0])
+    assert np.isfinite(s.panels["compare"].curves["optimal"][0])
 
 
 def test_tune_ga1_starts_at_the_em_top_grasp_through_ddg_opt(app):

@@ -4,21 +4,29 @@ from __future__ import annotations
 
 from ddg_viz.panels._base import Panel
 from ddg_viz.panels.browse import BrowsePanel
+from ddg_viz.panels.compare import ComparePanel
 from ddg_viz.panels.gm import GMPanel
-from ddg_viz.panels.rank import RankPanel
 from ddg_viz.panels.record import RecordPanel
 from ddg_viz.panels.replay import ReplayPanel
 from ddg_viz.panels.scene import ScenePanel
 from ddg_viz.panels.tune import TunePanel
 
-PANEL_CLASSES = (BrowsePanel, ScenePanel, GMPanel, RankPanel, ReplayPanel, TunePanel, RecordPanel)
+PANEL_CLASSES = (
+    BrowsePanel,
+    ScenePanel,
+    GMPanel,
+    ComparePanel,
+    ReplayPanel,
+    TunePanel,
+    RecordPanel,
+)
 
 __all__ = [
     "PANEL_CLASSES",
     "BrowsePanel",
+    "ComparePanel",
     "GMPanel",
     "Panel",
-    "RankPanel",
     "RecordPanel",
     "ReplayPanel",
     "ScenePanel",

@@ -1,4 +1,5 @@
-"""The panel base: a folder in one client's GUI plus hooks the session calls."""
+"""The panel base: one section of a workspace tab in one client's GUI, plus the hooks the
+session calls (a scene opened, the candidates re-ranked, a candidate selected, the page left)."""
 
 from __future__ import annotations
 
@@ -6,21 +7,33 @@ import contextlib
 
 
 class Panel:
-    """A small class owning its GUI handles (``gui_*``) and scene nodes for one session."""
+    """A small class owning its GUI handles (``gui_*``) and scene nodes for one session.
+
+    ``tab`` names the workspace tab the panel draws into (``ddg_viz._session.WORKSPACES``);
+    ``section``, when set, puts the panel in a folder of that title inside the tab (two panels
+    may share a tab). Widgets added in :meth:`build` land there.
+    """
 
     key = ""
     title = ""
+    tab = ""
+    section = ""
 
     def __init__(self, session) -> None:
         self.s = session
         self.gui = session.api.gui
         self.scene = session.api.scene
         self._quiet = False
-        self.gui_folder = self.gui.add_folder(
-            self.title, expand_by_default=self.key in session.layout.open
-        )
-        with self.gui_folder:
-            self.build()
+        with session.tab(self.tab or self.title):
+            if self.section:
+                self.gui_folder = self.gui.add_folder(
+                    self.section, expand_by_default=self.key in session.layout.open
+                )
+                with self.gui_folder:
+                    self.build()
+            else:
+                self.gui_folder = None
+                self.build()
 
     def build(self) -> None:
         raise NotImplementedError
@@ -40,6 +53,9 @@ class Panel:
     def on_scene(self) -> None:
         """A scene was opened."""
 
+    def on_view(self) -> None:
+        """Another view of the open scene was chosen."""
+
     def on_rank(self) -> None:
         """The candidates were (re-)ranked."""
 
@@ -47,4 +63,4 @@ class Panel:
         """A candidate was selected."""
 
     def close(self) -> None:
-        """The client left; stop background work."""
+        """The client left (or the page's layout changed); stop background work."""

@@ -33,7 +33,7 @@ def filter_sql(f: dict[str, str]) -> str | None:
 
 
 class BrowsePanel(Panel):
-    key, title = "browse", "Browse"
+    key, title, tab = "browse", "Browse", "Browse"
 
     def build(self) -> None:
         app = self.s.app

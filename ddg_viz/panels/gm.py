@@ -18,7 +18,8 @@ ALL_LINKS = "(all links)"
 
 
 class GMPanel(Panel):
-    key, title = "gm", "Generative model"
+    key, title, tab = "gm", "Generative model", "Scene"
+    section = "Candidates and query densities"
 
     def build(self) -> None:
         lay = self.s.layout

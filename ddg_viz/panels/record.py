@@ -10,7 +10,7 @@ from ddg_viz.panels._base import Panel
 
 
 class RecordPanel(Panel):
-    key, title = "record", "Record"
+    key, title, tab = "record", "Record", "Record"
 
     def build(self) -> None:
         self.gui_path = self.gui.add_text("File (.rrd)", "ddg-viz.rrd")

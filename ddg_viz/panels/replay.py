@@ -19,7 +19,7 @@ FORCE_SCALE = 0.02
 
 
 class ReplayPanel(Panel):
-    key, title = "replay", "Replay"
+    key, title, tab = "replay", "Replay", "Replay"
 
     def build(self) -> None:
         self.gui_info = self.gui.add_markdown("*Select a grasp to replay its trial.*")

@@ -10,7 +10,7 @@ from ddg_viz.panels._base import Panel
 
 
 class ScenePanel(Panel):
-    key, title = "scene", "Scene"
+    key, title, tab = "scene", "Scene", "Scene"
 
     def build(self) -> None:
         lay = self.s.layout

@@ -35,7 +35,7 @@ def _fields(config_cls) -> list[dataclasses.Field]:
 
 
 class TunePanel(Panel):
-    key, title = "tune", "Tune"
+    key, title, tab = "tune", "Tune", "Tune"
 
     def build(self) -> None:
         init = self.s.layout.tune_method.upper()

@@ -18,8 +18,8 @@ _SERIES = (
 _SCALES = {"x": {"time": False, "range": [1, K_MAX]}, "y": {"range": [0, 1]}}
 
 
-class RankPanel(Panel):
-    key, title = "rank", "Rank"
+class ComparePanel(Panel):
+    key, title, tab = "compare", "Compare", "Compare"
 
     def build(self) -> None:
         names = self.s.app.scorer_names()
