@@ -228,7 +228,7 @@ class Dataset:
             off = shard.rows("cloud_offsets", v0, v0 + nv + 1)
             pts = shard.rows("cloud_points", int(off[0]), int(off[-1]))
             clouds = [pts[a - off[0] : b - off[0]] for a, b in zip(off[:-1], off[1:], strict=True)]
-        return {
+        out = {
             "row": row,
             "views": views_of(row),
             "depth": shard.rows("depth", v0, v0 + nv),
@@ -238,6 +238,13 @@ class Dataset:
             "traj_world": shard.rows("traj_world", g0, g0 + ng),
             "traj_cam": shard.rows("traj_cam", g0, g0 + ng),
         }
+        missing = [k for k in ("depth", "traj_world", "traj_cam") if out[k] is None]
+        if missing:
+            raise DatasetError(
+                f"scene {scene_id}: its array group {shard.path} lacks {', '.join(missing)} "
+                "(the store is damaged; other scenes are unaffected)"
+            )
+        return out
 
     def close(self) -> None:
         if self._writer is not None:

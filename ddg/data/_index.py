@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 
 import duckdb
@@ -26,22 +27,41 @@ class IndexQuery:
 
     The file list is taken afresh for every query, so a reader sees each shard the moment it
     is committed, and never an uncommitted or superseded one.
+
+    Each thread queries through its own cursor of one in-memory DuckDB connection: a
+    connection refuses a second call while one runs ("connection is busy"), and the viewer's
+    pages query from their own threads at once.
     """
 
     def __init__(self, layout: Layout) -> None:
         self.layout = layout
         self._con: duckdb.DuckDBPyConnection | None = None
+        self._local = threading.local()
+        self._cursors: list[duckdb.DuckDBPyConnection] = []
+        self._lock = threading.Lock()
 
     @property
     def con(self) -> duckdb.DuckDBPyConnection:
-        if self._con is None:
-            self._con = duckdb.connect(":memory:")
-        return self._con
+        """This thread's cursor (made on first use)."""
+        cur = getattr(self._local, "cursor", None)
+        if cur is None:
+            with self._lock:
+                if self._con is None:
+                    self._con = duckdb.connect(":memory:")
+                cur = self._con.cursor()
+                self._cursors.append(cur)
+            self._local.cursor = cur
+        return cur
 
     def close(self) -> None:
-        if self._con is not None:
-            self._con.close()
-            self._con = None
+        with self._lock:
+            for cur in self._cursors:
+                cur.close()
+            self._cursors.clear()
+            if self._con is not None:
+                self._con.close()
+                self._con = None
+        self._local = threading.local()
 
     def files(self, kind: str, shards: Sequence[str] | None = None) -> list[str]:
         shards = self.layout.committed_shards() if shards is None else shards

@@ -63,7 +63,9 @@ def commit_file(tmp: Path, final: Path) -> None:
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file and an atomic rename."""
+    """Write ``data`` to ``path`` through a temporary file and an atomic rename (its folder is
+    made when missing: git drops the empty ``index/merged/`` of a committed store)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = tmp_name(path)
     tmp.write_bytes(data)
     commit_file(tmp, path)
