@@ -6,7 +6,7 @@ import numpy as np
 import torch
 
 from ddg.errors import ConfigError
-from ddg.geometry import invert, matrix_to_quat, quat_multiply, quat_normalize
+from ddg.geometry import invert, matrix_to_quat, quat_canonical, quat_multiply, quat_normalize
 
 __all__ = [
     "grasp_vector",
@@ -35,8 +35,8 @@ def _transform_waypoints(w: np.ndarray, T_new_old: np.ndarray) -> np.ndarray:
     out = w.copy()
     out[..., :3] = w[..., :3] @ R.T + t
     q_R = matrix_to_quat(R)
-    out[..., 3:7] = quat_normalize(
-        quat_multiply(np.broadcast_to(q_R, w[..., 3:7].shape), w[..., 3:7])
+    out[..., 3:7] = quat_canonical(  # w ≥ 0, as the store writes traj_cam (ddg.data._frames)
+        quat_normalize(quat_multiply(np.broadcast_to(q_R, w[..., 3:7].shape), w[..., 3:7]))
     )
     return out
 

@@ -11,6 +11,7 @@ from ddg.hands._fk_torch import fk_torch
 from ddg.hands._hand import JOINT_TOLERANCE, QUAT_TOLERANCE, Hand, load_hand
 from ddg.hands._meshes import hand_meshes, link_meshes
 from ddg.hands._mjcf import MODEL_PREFIX, WELD_SOLREF, HandHandles, HandIds, attach
+from ddg.hands._skeleton import skeleton_segments
 from ddg.hands._spec import ActuatorSpec, Coupling, HandSpec, builtin_hands, read_spec
 
 __all__ = [
@@ -32,4 +33,5 @@ __all__ = [
     "link_meshes",
     "load_hand",
     "read_spec",
+    "skeleton_segments",
 ]
