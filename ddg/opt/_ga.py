@@ -9,6 +9,7 @@ import torch
 
 from ddg.em import grasp_vector
 from ddg.opt._config import GAConfig
+from ddg.opt._progress import CancelFn, ProgressFn, report, stop_requested
 from ddg.opt._result import TuneResult
 from ddg.opt._start import check_start, joint_limits
 
@@ -30,6 +31,9 @@ def gradient_ascent(
     hand,
     config: GAConfig | None = None,
     n_types: int = 10,
+    *,
+    progress: ProgressFn | None = None,
+    cancel: CancelFn | None = None,
 ) -> TuneResult:
     """Tune a grasp by gradient ascent on ``objective`` (e.g. ``EMRanker.objective(view)``).
 
@@ -41,6 +45,10 @@ def gradient_ascent(
         grasp_type: the grasp-type index (not tuned).
         hand: a ``Hand`` or a (lower (D,), upper (D,)) pair; joints are clamped to its limits.
         config: method and step sizes (default GA3 with the paper's values).
+        progress: called with a :class:`ddg.opt.Progress` for each iterate once it is scored
+            (iterate k's score comes with step k + 1's gradient, the last after the loop).
+        cancel: asked before every step and after every report; True stops the run
+            (``cancelled`` set, the iterates so far kept, the last one scored).
 
     Returns the 50 + 1 iterates and their scores; ``waypoints`` is the last iterate.
     """
@@ -49,18 +57,28 @@ def gradient_ascent(
     lo, hi = joint_limits(hand, w.shape[-1] - 7)
     move_pos = config.method in ("ga1", "ga3")
     move_joints = config.method in ("ga2", "ga3")
-    path, scores = [w.copy()], []
-    for _ in range(config.iterations):
+    path, scores, cancelled = [w.copy()], [], False
+    for k in range(config.iterations):
+        if stop_requested(cancel):
+            cancelled = True
+            break
         s, grad = _score_and_grad(objective, w, grasp_type, n_types)
         scores.append(s)
+        report(progress, k, config.iterations, w, s)
+        if stop_requested(cancel):  # asked while iterate k was scored: no step k + 1
+            cancelled = True
+            break
         w = w.copy()
         if move_pos:
             w[:, :3] += config.lr_position * grad[:, :3].mean(axis=0)
         if move_joints:
             w[:, 7:] = np.clip(w[:, 7:] + config.lr_joint * grad[:, 7:], lo, hi)
         path.append(w)
-    with torch.no_grad():
-        scores.append(float(objective(torch.tensor(grasp_vector(w, grasp_type, n_types)))[0]))
+    if len(scores) < len(path):  # the last iterate is not scored yet
+        with torch.no_grad():
+            g = torch.tensor(grasp_vector(w, grasp_type, n_types))
+            scores.append(float(objective(g)[0]))
+        report(progress, len(path) - 1, config.iterations, w, scores[-1])
     return TuneResult(
         method=config.method,
         waypoints=w,
@@ -68,5 +86,6 @@ def gradient_ascent(
         path=np.stack(path),
         scores=np.asarray(scores),
         score=scores[-1],
-        accepted=np.ones(config.iterations, bool),
+        accepted=np.ones(len(path) - 1, bool),
+        cancelled=cancelled,
     )

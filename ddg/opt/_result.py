@@ -31,6 +31,8 @@ class TuneResult:
     """SA perturbations refused because they hit the table."""
     stopped_early: bool = False
     """SA stopped by the no-improvement rule before its last iteration."""
+    cancelled: bool = False
+    """The caller's ``cancel`` stopped the run: ``path`` holds the iterates done so far."""
 
     @property
     def n_iterations(self) -> int:

@@ -14,6 +14,7 @@ import torch
 from ddg.em import grasp_vector
 from ddg.geometry import as_generator
 from ddg.opt._config import SAConfig
+from ddg.opt._progress import CancelFn, ProgressFn, report, stop_requested
 from ddg.opt._result import TuneResult
 from ddg.opt._start import check_start, joint_limits
 
@@ -55,6 +56,9 @@ def simulated_annealing(
     config: SAConfig | None = None,
     rng: np.random.Generator | int | None = 0,
     n_types: int = 10,
+    *,
+    progress: ProgressFn | None = None,
+    cancel: CancelFn | None = None,
 ) -> TuneResult:
     """Tune a grasp by simulated annealing on ``objective`` (e.g. ``EMRanker.objective(view)``).
 
@@ -67,6 +71,10 @@ def simulated_annealing(
             are rejected (``ddg.opt.TableCollision`` is the default to build; None = no check).
         config: method and schedule (default SA3 with the paper's values).
         rng: seed or Generator; the same seed gives the same result.
+        progress: called with a :class:`ddg.opt.Progress` for the start and after every
+            iteration (the current grasp and its score).
+        cancel: asked before every iteration; True stops the run (``cancelled`` set, the
+            iterates so far kept, ``waypoints`` the best of them).
 
     Returns the current grasp after each iteration and its score; ``waypoints`` is the best
     grasp seen. Stops after ``patience`` iterations in a row without a better best.
@@ -84,8 +92,12 @@ def simulated_annealing(
     cur, cur_s = w, float(score([w])[0])
     best, best_s = cur, cur_s
     path, scores, accepted = [cur], [cur_s], []
-    temperature, stale, rejected, stopped = config.temperature, 0, 0, False
+    temperature, stale, rejected, stopped, cancelled = config.temperature, 0, 0, False, False
+    report(progress, 0, config.iterations, cur, cur_s)
     for it in range(config.iterations):
+        if stop_requested(cancel):
+            cancelled = True
+            break
         moves = [
             perturb(cur, config.method, rng, config.sigma_position, config.sigma_scale, lo, hi)
             for _ in range(config.perturbations)
@@ -102,6 +114,7 @@ def simulated_annealing(
         accepted.append(took)
         path.append(cur)
         scores.append(cur_s)
+        report(progress, it + 1, config.iterations, cur, cur_s)
         if cur_s > best_s:
             best, best_s, stale = cur, cur_s, 0
         else:
@@ -120,4 +133,5 @@ def simulated_annealing(
         accepted=np.asarray(accepted, bool),
         rejected_collisions=rejected,
         stopped_early=stopped,
+        cancelled=cancelled,
     )

@@ -8,6 +8,7 @@ from ddg.errors import ConfigError, known
 from ddg.opt._collision import TableCollision
 from ddg.opt._config import GA_METHODS, METHODS, GAConfig, SAConfig
 from ddg.opt._ga import gradient_ascent
+from ddg.opt._progress import CancelFn, ProgressFn
 from ddg.opt._result import TuneResult
 from ddg.opt._sa import simulated_annealing
 
@@ -26,6 +27,9 @@ def tune_top(
     ga: GAConfig | None = None,
     sa: SAConfig | None = None,
     rng: np.random.Generator | int | None = 0,
+    *,
+    progress: ProgressFn | None = None,
+    cancel: CancelFn | None = None,
 ) -> TuneResult:
     """Start from the EM's top-ranked candidate and tune it (the paper's V12-V17).
 
@@ -37,6 +41,7 @@ def tune_top(
         hand: the ``Hand`` (joint limits; FK for the default table check).
         T_world_cam: the view's camera → world transform; for SA without ``collides`` it builds
             the default TableCollision.
+        progress, cancel: passed to the tuner (see :func:`gradient_ascent`).
     """
     if method not in METHODS:
         raise ConfigError(f"unknown tuning method {method!r}; known: {known(METHODS)}")
@@ -53,7 +58,14 @@ def tune_top(
     n_types = ranker.config.n_types
     if method in GA_METHODS:
         return gradient_ascent(
-            objective, w[top], int(types[top]), hand, ga or GAConfig(method=method), n_types
+            objective,
+            w[top],
+            int(types[top]),
+            hand,
+            ga or GAConfig(method=method),
+            n_types,
+            progress=progress,
+            cancel=cancel,
         )
     if collides is None and T_world_cam is not None:
         collides = TableCollision(hand, T_world_cam)
@@ -61,5 +73,14 @@ def tune_top(
         raise ConfigError("SA needs collides=... or T_world_cam to reject table-colliding moves")
     cfg = sa or SAConfig(method=method)
     return simulated_annealing(
-        objective, w[top], int(types[top]), hand, collides, cfg, rng, n_types
+        objective,
+        w[top],
+        int(types[top]),
+        hand,
+        collides,
+        cfg,
+        rng,
+        n_types,
+        progress=progress,
+        cancel=cancel,
     )

@@ -11,10 +11,13 @@ viewer and tests can hold several. Entity tree (world z up, metres, seconds)::
     ranking/<name>, ranking/success                                        on ``rank``
 
 Trajectories are sent column-wise (``rr.send_columns``). :func:`record_scene` writes one store
-scene to an .rrd whose blueprint (built from ``layouts/rerun_scene.toml``) is stored in the file.
+scene to an .rrd whose blueprint (built from ``layouts/rerun_scene.toml``) is stored in the file;
+:func:`record_arrays` writes what a viewer shows from the arrays it holds (its ranking, tuning
+and shown trial), under a name from :func:`unused_path` (bare ``.rrd`` names, never overwritten).
 """
 
 from ddg.record._blueprint import DEFAULT_LAYOUT, LayoutContext, build_blueprint, load_layout
+from ddg.record._files import rrd_file_name, unused_path
 from ddg.record._ranking import RANK, log_ranking
 from ddg.record._scene import (
     DEPTH_METER,
@@ -24,7 +27,9 @@ from ddg.record._scene import (
     log_scene,
     mesh3d,
 )
+from ddg.record._screen import ShownTrial, ShownTuning, entity_name, record_arrays
 from ddg.record._store import APPLICATION_ID, GraspSelection, RecordSummary, record_scene
+from ddg.record._style import rank_name, view_name
 from ddg.record._trial import (
     ITERATION,
     SIM_TIME,
@@ -44,8 +49,11 @@ __all__ = [
     "GraspSelection",
     "LayoutContext",
     "RecordSummary",
+    "ShownTrial",
+    "ShownTuning",
     "build_blueprint",
     "crop_pinhole",
+    "entity_name",
     "load_layout",
     "log_candidates",
     "log_densities",
@@ -56,5 +64,10 @@ __all__ = [
     "log_trial_per_frame",
     "log_tuning",
     "mesh3d",
+    "rank_name",
+    "record_arrays",
     "record_scene",
+    "rrd_file_name",
+    "unused_path",
+    "view_name",
 ]

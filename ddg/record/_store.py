@@ -70,6 +70,8 @@ class RecordSummary:
     n_views: int
     blueprint: str
     bytes: int
+    n_tunings: int = 0
+    """Tuning runs logged (``record_arrays``; ``record_scene`` logs none)."""
 
 
 def _scene_ids(ds) -> list[str]:
