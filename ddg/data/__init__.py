@@ -7,6 +7,25 @@ zarr v3 arrays per shard (``arrays/<shard>.zarr``); the full drawing is in
 resumable), read with :meth:`Dataset.open`, convert with :func:`import_ddg` / :func:`export_ddg`.
 """
 
+from ddg.data._browse import (
+    ANY,
+    BROWSE_SORTS,
+    EXPORT_LIMIT,
+    BrowsePage,
+    BrowseResult,
+    BrowseTotals,
+    Condition,
+    CsvExport,
+    browse,
+    browse_conditions,
+    browse_page,
+    browse_scenes,
+    browse_totals,
+    conditions_where,
+    explain_empty,
+    export_csv,
+    stored_em_columns,
+)
 from ddg.data._compact import compact
 from ddg.data._dataset import Dataset
 from ddg.data._ddg_layout import export_ddg, import_ddg
@@ -20,6 +39,9 @@ from ddg.data._where import sql_literal, where_sql
 from ddg.data._writer import N_WAYPOINTS, DatasetWriter
 
 __all__ = [
+    "ANY",
+    "BROWSE_SORTS",
+    "EXPORT_LIMIT",
     "FORMAT",
     "FORMAT_VERSION",
     "GRASPS_SCHEMA",
@@ -29,21 +51,35 @@ __all__ = [
     "QUERY_COLUMNS",
     "SCENES_SCHEMA",
     "STATS_COLUMNS",
+    "BrowsePage",
+    "BrowseResult",
+    "BrowseTotals",
+    "Condition",
+    "CsvExport",
     "Dataset",
     "DatasetWriter",
     "GraspRecord",
+    "browse",
+    "browse_conditions",
+    "browse_page",
+    "browse_scenes",
+    "browse_totals",
     "compact",
+    "conditions_where",
     "ddg_view_matrix",
+    "explain_empty",
+    "export_csv",
     "export_ddg",
     "format_stats",
     "from_ddg_view",
     "grasp_id",
     "import_ddg",
     "query_grasps",
+    "sql_literal",
     "stats",
     "store_stats",
+    "stored_em_columns",
     "to_ddg_view",
     "to_frame",
-    "sql_literal",
     "where_sql",
 ]
