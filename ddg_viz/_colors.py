@@ -45,3 +45,59 @@ def outcome_rgb(outcomes) -> np.ndarray:
     return np.array([OUTCOME_RGB.get(o, OUTCOME_RGB[None]) for o in outcomes], np.uint8).reshape(
         -1, 3
     )
+
+
+def ramp_css(n: int = 5) -> str:
+    """The ramp as a CSS linear-gradient (for colour bars)."""
+    stops = ", ".join(
+        f"rgb({int(r)},{int(g)},{int(b)}) {100 * k / (len(_RAMP) - 1):.0f}%"
+        for k, (r, g, b) in enumerate(_RAMP)
+    )
+    return f"linear-gradient(to right, {stops})"
+
+
+def colour_bar_html(label: str, lo: float, hi: float, fmt: str = "{:.3g}") -> str:
+    """A small horizontal colour bar: the ramp from ``lo`` (left) to ``hi`` (right)."""
+    return (
+        '<div style="font-size:11px;line-height:14px">'
+        f"<div>{label}</div>"
+        f'<div style="height:10px;border-radius:2px;background:{ramp_css()}"></div>'
+        f'<div style="display:flex;justify-content:space-between">'
+        f"<span>{fmt.format(lo)}</span><span>{fmt.format(hi)}</span></div></div>"
+    )
+
+
+def outcome_legend_html() -> str:
+    """Swatches naming the outcome colours (success, failure, collided, not simulated)."""
+    names = {"success": "success", "failure": "failure", "collided": "collided", None: "unknown"}
+    cells = "".join(
+        f'<span style="display:inline-flex;align-items:center;gap:3px;margin-right:8px">'
+        f'<span style="width:10px;height:10px;border-radius:2px;background:rgb{rgb}"></span>'
+        f"{names[o]}</span>"
+        for o, rgb in OUTCOME_RGB.items()
+    )
+    return f'<div style="font-size:11px">{cells}</div>'
+
+
+def depth_rgb(z: np.ndarray) -> np.ndarray:
+    """(H, W) depth (0 = no return) → (H, W, 3) uint8: near bright, far dark, holes black."""
+    z = np.asarray(z, np.float64)
+    ok = z > 0
+    out = np.zeros((*z.shape, 3), np.uint8)
+    if ok.any():
+        lo, hi = np.percentile(z[ok], [1, 99])
+        out[ok] = ramp(-z[ok], -hi, -lo)
+    return out
+
+
+def channels_rgb(img: np.ndarray) -> np.ndarray:
+    """(H, W, C ≥ 3) float image → (H, W, 3) uint8, each channel stretched to its 1–99 %."""
+    x = np.asarray(img, np.float64)[..., :3]
+    out = np.zeros(x.shape, np.uint8)
+    for c in range(3):
+        v = x[..., c]
+        lo, hi = np.percentile(v, [1, 99])
+        out[..., c] = (np.clip((v - lo) / (hi - lo if hi > lo else 1.0), 0, 1) * 255).astype(
+            np.uint8
+        )
+    return out

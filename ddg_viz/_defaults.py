@@ -18,8 +18,13 @@ HOST = "127.0.0.1"
 PORT = 8080
 HAND = "dlr2"
 
+RECORD_DIR = "recordings"
+"""The Record workspace's folder under the working directory (``ddg-viz --record-dir``)."""
+
 PANEL_WIDTH = 500
 """Pixels of the docked control panel: room for the Browse table and the Compare ranks."""
+PANEL_WIDTH_NARROW = 400
+"""The panel in a window narrower than 1200 px, so the canvas keeps most of the width."""
 
 TOP_K = 10
 """Candidate hands drawn by default (the paper's per-type count)."""

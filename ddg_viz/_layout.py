@@ -28,7 +28,8 @@ class Layout:
         default_factory=lambda: {n: n != "object_mesh" and n != "densities" for n in LAYERS}
     )
     cloud_colour: str = "depth"
-    candidate_colour: str = "likelihood"
+    candidate_colour: str = "em"
+    """"em" colours by the ranker's score (the GM likelihood while ranking by it)."""
     top_k: int = 10
     scorer: str | None = None
     tune_method: str = "GA1"

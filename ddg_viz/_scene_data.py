@@ -42,9 +42,16 @@ class Candidates:
     stored_em: dict[str, np.ndarray]
     source: str = "store"
     proposals: object | None = None
+    proposing_view: int = 0
+    """The view GM1 proposed these grasps from: I0 (view 0) for stored grasps, the shown view
+    for a live proposal. Each grasp's ``view_id`` is the view it is paired with for the EM."""
 
     def __len__(self) -> int:
         return len(self.likelihood)
+
+    def proposed_from(self, i: int) -> int:
+        """The view candidate ``i`` was proposed from (the same for all of a scene's grasps)."""
+        return self.proposing_view
 
     def type_name(self, i: int) -> str:
         return GRASP_TYPES[int(self.grasp_type[i])]

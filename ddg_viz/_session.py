@@ -19,6 +19,7 @@ import numpy as np
 
 from ddg.errors import DdgError
 from ddg.eval import order, ranks
+from ddg_viz import _defaults as D
 from ddg_viz._layout import Layout
 from ddg_viz._scene_data import Candidates, SceneBundle
 from ddg_viz._scorers import GM_LIKELIHOOD
@@ -39,10 +40,9 @@ PANEL_TAB = {
 MAX_NOTICES = 3
 """Notifications kept on screen; an older one closes when a newer one opens."""
 WELCOME = (
-    "**ddg-viz** · browse the store's grasps (*Browse*), look at a scene's cloud and the GM's "
-    "candidates (*Scene*), compare GM and EM rankings (*Compare*), replay a trial (*Replay*), "
-    "tune a grasp against the EM (*Tune*) and save a recording (*Record*).  \n"
-    "Click a hand in 3D or a row in *Browse* to select a grasp; its trial replays in 3D."
+    "**ddg-viz** · *Browse* the store's grasps · a *Scene*'s cloud and GM candidates · "
+    "*Compare* GM vs EM ranking · *Replay* a trial · *Tune* a grasp · *Record* a .rrd.  \n"
+    "Select a grasp by clicking its hand in 3D or a row in *Browse*; its trial replays in 3D."
 )
 
 
@@ -211,19 +211,48 @@ class Session:
             self.show_selection()
 
     def frame_camera(self) -> None:
-        """Point this page's camera at the object, from the layout's viewing direction, at a
-        distance that makes the object about half the view's height."""
+        """Point this page's camera at the object from the layout's viewing direction, so the
+        object fills about half of the canvas left of the docked panel (the panel floats over
+        the canvas's right side; a narrow window gets a narrower panel)."""
         cam = getattr(self.api, "camera", None)
         if cam is None or self.bundle is None:
             return
+        if cam.update_timestamp == 0.0:  # the page has not reported its camera yet: a camera
+            if not getattr(self, "_frame_pending", False):  # set now would be overwritten
+                self._frame_pending = True
+
+                def first(_cam) -> None:
+                    if self._frame_pending:
+                        self._frame_pending = False
+                        self.guard("Camera", self.frame_camera)
+
+                cam.on_update(first)
+            return
+        width, aspect, fov = 1440.0, 1.6, np.deg2rad(50.0)
+        try:  # known once the page has reported its canvas
+            width, aspect, fov = float(cam.image_width), float(cam.aspect), float(cam.fov)
+        except (AssertionError, AttributeError, ZeroDivisionError):
+            pass
+        panel = D.PANEL_WIDTH if width >= 1200 else D.PANEL_WIDTH_NARROW
+        try:
+            self.api.gui.main_panel.set_width(panel)
+        except AttributeError:
+            pass
         centre, radius = self.bundle.object_extent()
+        visible = max(width - panel - 20, width * 0.3) / width  # canvas share left of panel
+        tan_v = np.tan(fov / 2)
+        tan_h = tan_v * aspect
+        dist = max(2.2 * radius / tan_v, 2.0 * radius / (tan_h * visible), 0.15)
         lay = self.layout
         d = np.asarray(lay.camera_position, np.float64) - np.asarray(lay.camera_look_at)
         d = d / max(float(np.linalg.norm(d)), 1e-9)
-        dist = max(4.0 * radius, 0.18)
-        with self.api.atomic():
-            cam.look_at = tuple(centre)
-            cam.position = tuple(centre + d * dist)
+        right = np.cross(-d, [0.0, 0.0, 1.0])
+        right /= max(float(np.linalg.norm(right)), 1e-9)
+        ndc = visible - 1.0  # where the visible region's centre is, in [-1, 1] canvas x
+        look = centre - right * ndc * dist * tan_h
+        with self.api.atomic():  # viser moves look_at with position: position first
+            cam.position = tuple(look + d * dist)
+            cam.look_at = tuple(look)
 
     def selected_grasp_id(self) -> int | None:
         """The store id of the selected candidate (None: none selected, or a live proposal)."""

@@ -51,8 +51,11 @@ class App:
         port: int = D.PORT,
         scorers: list[Scorer] | None = None,
         serve: bool = True,
+        record_dir: str | Path | None = None,
     ) -> None:
         self.errors: list[tuple[str, str]] = []
+        self.record_dir = Path(record_dir) if record_dir else Path.cwd() / D.RECORD_DIR
+        """Where the Record workspace writes .rrd files (a browser names only the file)."""
         self.layout = self._layout(layout)
         self.dataset, self.data_error = self._open(data)
         self.hand_name = (
@@ -153,12 +156,18 @@ class App:
             session.notify(title, body, error=True)
         if self.dataset is None and not self.errors:
             session.notify("Data", self.data_error or "no data", error=True)
-        if self.dataset is not None:
-            session.guard("Open", self._first_scene, session)
+        if self.dataset is not None:  # in the background: other pages connect meanwhile
+            threading.Thread(
+                target=session.guard, args=("Open", self._first_scene, session), daemon=True
+            ).start()
 
     def _first_scene(self, session: Session) -> None:
         """A new page opens a scene at once: the one the last closed page showed (a reload
         resumes there, grasp included), else the first scene of the Browse list."""
+        cam = getattr(session.api, "camera", None)
+        t0 = time.monotonic()  # the canvas size frames the object: wait for the page's report
+        while cam is not None and cam.update_timestamp == 0.0 and time.monotonic() - t0 < 10.0:
+            time.sleep(0.05)
         last = self.last_state
         if last and last.get("scene_id"):
             try:
@@ -243,9 +252,14 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--layout", default=D.DEFAULT_LAYOUT, help=f"one of {', '.join(available())}")
     p.add_argument("--host", default=D.HOST, help="bind address (default loopback)")
     p.add_argument("--port", type=int, default=D.PORT)
+    p.add_argument(
+        "--record-dir",
+        default=None,
+        help=f"folder for the Record workspace's .rrd files (default ./{D.RECORD_DIR})",
+    )
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    app = App(a.data, a.em, a.layout, a.host, a.port)
+    app = App(a.data, a.em, a.layout, a.host, a.port, record_dir=a.record_dir)
     try:
         while True:
             time.sleep(3600)

@@ -77,7 +77,8 @@ def open_page(browser, app):
         page = browser.new_page(viewport={"width": 1280, "height": 900})
         before = set(app.sessions)
         page.goto(f"http://127.0.0.1:{app.server.get_port()}")
-        page.get_by_role("button", name="Open scene").wait_for(timeout=30_000)  # connected
+        page.set_default_timeout(120_000)  # a shared 2-core machine renders slowly
+        page.get_by_role("tab", name="Browse").wait_for(timeout=60_000)  # connected
         wait_for(lambda: set(app.sessions) - before, what="the page's session")
         pages.append(page)
         return page, app.sessions[max(set(app.sessions) - before)]
@@ -123,35 +124,37 @@ def test_open_rank_replay_tune_in_browser(open_page):
 
 
 def flow(page, s) -> None:
-    page.get_by_role("button", name="Open scene").click()
-    wait_for(lambda: s.bundle is not None, what="the scene to open")
-    assert s.events[-2:] == [f"open {s.bundle.scene_id}", "rank GM likelihood"]
+    wait_for(lambda: s.bundle is not None, 60, what="the first scene to open by itself")
+    assert f"open {s.bundle.scene_id}" in s.events
     time.sleep(1.0)  # let the software renderer draw the new layers
     assert canvas_is_drawn(page), "the 3D canvas looks blank"
 
     gm_scores = s.ranking.scores
+    page.get_by_role("tab", name="Compare").click()
     pick(page, "Ranker", "em1_lite")
-    wait_for(lambda: s.ranking.scorer == "em1_lite", timeout=30, what="re-ranking with the EM")
+    wait_for(lambda: s.ranking.scorer == "em1_lite", timeout=60, what="re-ranking with the EM")
     assert s.ranking.scores is not gm_scores and np.all(
         (s.ranking.scores > 0) & (s.ranking.scores < 1)
     )
 
-    label = page.get_by_label("Candidate", exact=True)
-    label.click()
-    page.get_by_role("option").nth(1).click()  # the first is already shown: no change event
+    page.get_by_role("tab", name="Scene").click()
+    page.get_by_label("Candidate", exact=True).click()
+    page.get_by_role("option").nth(1).click()  # [0] is the placeholder
     wait_for(lambda: s.selected is not None, what="a candidate selection")
     replay = s.panels["replay"]
     if replay.recording is None:  # collided grasps have no recording: take another
         i = next(k for k, o in enumerate(s.candidates.outcome) if o != "collided")
         s.select_candidate(i)
     assert replay.recording is not None and replay.frame == 0
+    page.get_by_role("tab", name="Replay").click()
     page.get_by_role("button", name="Play / pause").click()
-    wait_for(lambda: replay.frame > 0, what="the replay to advance")
+    wait_for(lambda: replay.frame > 0, 60, what="the replay to advance")
 
     tune = s.panels["tune"]
     assert tune.result is None
+    page.get_by_role("tab", name="Tune").click()
     page.get_by_role("button", name="Run", exact=True).click()
-    wait_for(lambda: "tune GA1" in s.events, timeout=60, what="GA1 (ddg.opt) to finish")
+    wait_for(lambda: "tune GA1" in s.events, timeout=120, what="GA1 (ddg.opt) to finish")
     res = tune.result
     assert res.method == "ga1" and res.n_iterations == 50 and tune.start == s.selected
     assert res.score >= res.start_score - 1e-6 and len(tune.gui_plot.data[1]) == 51
@@ -165,10 +168,12 @@ def test_two_pages_keep_independent_selections(open_page):
 
 
 def two_pages(p1, s1, p2, s2) -> None:
-    p1.get_by_role("button", name="Open scene").click()
-    wait_for(lambda: s1.bundle is not None, what="page 1's scene")
-    assert s2.bundle is None
-    second = s1.panels["browse"].gui_scenes.options[1]
-    pick(p2, "Scene", second)
-    wait_for(lambda: s2.bundle is not None, what="page 2's scene")
-    assert s1.bundle.scene_id != s2.bundle.scene_id
+    wait_for(lambda: s1.bundle is not None and s2.bundle is not None, 60, what="both scenes")
+    first = s1.bundle.scene_id
+    other = next(o for o in s2.panels["browse"].gui_scenes.options[1:] if first not in o)
+    p2.get_by_role("tab", name="Browse").click()
+    if not p2.get_by_label("Scene", exact=True).is_visible():
+        p2.get_by_text("Open by id").first.click()  # the folder with the Scene list
+    pick(p2, "Scene", other)
+    wait_for(lambda: s2.bundle.scene_id != first, 60, what="page 2's own scene")
+    assert s1.bundle.scene_id == first  # page 1 did not follow

@@ -76,7 +76,9 @@ def test_open_scene_creates_layers(app):
     scene = s.panels["scene"]
     assert "cloud" in scene.nodes and any(k.startswith("frustums/") for k in scene.nodes)
     assert not scene.nodes["mesh"].visible  # the robot sees only the cloud
-    assert len(s.panels["gm"].hands) == min(s.layout.top_k, len(s.candidates))
+    gm = s.panels["gm"]
+    assert len(gm.shown) == min(s.layout.top_k, len(s.candidates))
+    assert len(gm.hands) >= 1  # meshes up to MESH_MAX, one skeleton line set beyond
     assert len(s.bundle.cloud(s.view_id)) > 100
 
 
@@ -281,12 +283,15 @@ def test_only_loopback_counts_as_loopback():
 
 
 def test_record_writes_the_scene_on_screen(bundled_app, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(bundled_app, "record_dir", tmp_path / "recordings")
     s = bundled_app.session_for_test()
     s.open_scene(s.panels["browse"].scene_ids[0])
-    s.panels["record"].gui_path.value = "../../escape.rrd"
-    out = s.panels["record"].record()
-    assert out == tmp_path / "escape.rrd"  # the browser names a file, never a path
+    rec = s.panels["record"]
+    rec.gui_path.value = "../../escape.rrd"  # the browser names a file, never a path
+    assert s.guard("Record", rec.record) is None and "folder" in s.notices[-1].body
+    rec.gui_path.value = "escape.rrd"
+    out = rec.record()
+    assert out == tmp_path / "recordings" / "escape.rrd"
     assert out.stat().st_size > 100_000
 
 
