@@ -135,11 +135,12 @@ class RecordPanel(Panel):
             "grasp_type_name": [c.type_name(i) for i in shown],
             "likelihood": [float(c.likelihood[i]) for i in shown],
             "gm_rank": [int(r.gm_rank[i]) for i in shown],
-            "em_rank": [int(r.em_rank[i]) if is_em else None for i in shown],
             "outcome": [c.outcome[i] for i in shown],
             "view_id": [int(c.view_id[i]) for i in shown],
             "selected": [bool(s.selected == i) for i in shown],
         }
+        if is_em:  # never None: rerun types a field once per process ("none" made it a string)
+            extra["em_rank"] = [int(r.em_rank[i]) for i in shown]
         full = order(r.scores)
         tunings = []
         tune = s.panels.get("tune")
