@@ -210,16 +210,16 @@ class GMPanel(Panel):
                 h.remove()
             self.hands = []
             self.shown = np.zeros(0, np.int64)
+            top = self.visible_top()
             v, name = self.colour_values()
             if v is None:
                 self.gui_legend.content = outcome_legend_html()
             else:
-                shown = self.visible_top()
-                lo, hi = self._range(v[shown] if len(shown) else v)
+                lo, hi = self._range(v[top] if len(top) else v)
                 self.gui_legend.content = colour_bar_html(f"colour: {name}, shown hands", lo, hi)
             if c is None or not self.gui_show.value:
                 return
-            idx = self.visible_top()
+            idx = top
             sel = self.s.selected
             if sel is not None and sel not in idx:
                 idx = np.append(idx, sel)
