@@ -10,8 +10,10 @@ Timed in the browser (a real page, its websocket, its DOM):
 
 (a) a filter change (the Outcome dropdown picked) until the table's new totals are on screen —
     target ≤ 1 s; baseline: the same page + totals queries run bare in DuckDB in this process;
-(b) a row pick (the Row dropdown) until the replay is playing and its frame advanced — target
-    ≤ 2 s; baseline: ``Dataset.grasp_arrays`` of that grasp (the store read a replay needs).
+(b) a row pick (the Row dropdown) until the replay is playing, its frame advanced, the header
+    names the grasp and the canvas drew its next frame — target ≤ 2 s, for a row of another
+    scene and of the open one; baseline: ``Dataset.grasp_arrays`` of that grasp (the store read
+    a replay needs).
 
     .venv/bin/python benchmarks/bench_viz_browse.py [--root out/bench_viz_browse] [--repeat 5]
 """
@@ -31,6 +33,8 @@ CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-sync"]
 SYNTHETIC_SCENES = 20_000
 PER_SHARD = 1_000
+ONE_FRAME = "() => new Promise(r => requestAnimationFrame(() => r(true)))"
+"""Resolves once the page has drawn its next frame (the canvas is responsive again)."""
 
 
 def build(root: Path) -> None:
@@ -202,12 +206,13 @@ def main() -> None:
             pick(page, "Sort by", "scene")
             wait_for(lambda: br.sort == "scene_id" and br.result.page.rows, what="sort by scene")
             replay = s.panels["replay"]
-            labels = list(br.row_ids)
-            by_scene, cold, warm = {}, [], []
-            for label in labels:
+            by_scene, other, same = {}, [], []
+            for label in br.row_ids:
                 by_scene.setdefault(label.split(" · ")[0].split(". ")[1], []).append(label)
-            order = [v[0] for v in by_scene.values()] + [v[1] for v in by_scene.values() if v[1:]]
-            seen = set()
+            # each scene's first row (another scene than the open one), then its second row
+            # (the scene is open): a row pick opens a new scene half the time
+            order = [x for v in by_scene.values() for x in v[:2]]
+            open_sid = None
             for label in order[:12]:
                 gid = br.row_ids[label]
                 sid = label.split(" · ")[0].split(". ")[1]
@@ -219,12 +224,15 @@ def main() -> None:
                     60,
                     f"grasp {gid} replaying",
                 )
-                (warm if sid in seen else cold).append(time.perf_counter() - t0)
-                seen.add(sid)
+                # on screen: the header names the grasp and the canvas drew a frame since
+                page.get_by_text(f"grasp {gid},").first.wait_for(timeout=60_000)
+                page.evaluate(ONE_FRAME)
+                (same if sid == open_sid else other).append(time.perf_counter() - t0)
+                open_sid = sid
             base = "grasp_arrays"
-            report("(b) row pick → replay playing, new scene", cold, 2.0, base_b, base)
-            if warm:
-                report("(b) row pick → replay playing, scene open", warm, 2.0, base_b, base)
+            report("(b) row pick → replay playing, another scene", other, 2.0, base_b, base)
+            if same:
+                report("(b) row pick → replay playing, same scene", same, 2.0, base_b, base)
             if args.shot:
                 page.screenshot(path=str(args.shot))
             b.close()

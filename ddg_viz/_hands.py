@@ -8,6 +8,7 @@ import numpy as np
 
 from ddg.geometry import matrix_to_quat
 from ddg.hands import Hand, fk, hand_meshes, link_meshes, load_hand
+from ddg_viz._render import NO_SHADOWS
 
 
 @cache
@@ -51,6 +52,7 @@ class HandRig:
                         mesh.faces,
                         color=color,
                         opacity=_opacity(opacity),
+                        **NO_SHADOWS,
                     )
                 )
             self.gui_frames.append(frame)

@@ -21,6 +21,7 @@ from ddg.errors import DdgError
 from ddg.eval import order, ranks
 from ddg_viz import _defaults as D
 from ddg_viz._layout import Layout
+from ddg_viz._render import configure_lights
 from ddg_viz._scene_data import Candidates, SceneBundle
 from ddg_viz._scorers import GM_LIKELIHOOD
 
@@ -105,6 +106,7 @@ class Session:
         """The header, one tab per workspace and the panels, for the current layout."""
         from ddg_viz.panels import build_panels
 
+        configure_lights(self.api.scene)
         gui = self.api.gui
         self.gui_header = gui.add_markdown(WELCOME)
         self.gui_selection = gui.add_markdown("*No scene open.*")

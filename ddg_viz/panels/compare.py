@@ -43,6 +43,7 @@ from ddg_viz._colors import OUTCOME_RGB, outcome_rgb
 from ddg_viz._defaults import PANEL_WIDTH
 from ddg_viz._hands import posed_meshes
 from ddg_viz._inputs import read_number
+from ddg_viz._render import NO_SHADOWS
 from ddg_viz._scorers import GM_LIKELIHOOD
 from ddg_viz.panels._base import Panel
 
@@ -516,8 +517,7 @@ class ComparePanel(Panel):
                         mesh.faces.astype(np.uint32),
                         color=tuple(int(x) for x in col),
                         opacity=0.5,
-                        cast_shadow=False,
-                        receive_shadow=False,
+                        **NO_SHADOWS,
                     )
                     h.on_click(
                         lambda _e, j=int(i): self.s.guard("Select", self.s.select_candidate, j)

@@ -21,6 +21,7 @@ from ddg_viz._colors import colour_bar_html, outcome_legend_html, outcome_rgb, r
 from ddg_viz._hands import hand, posed_meshes
 from ddg_viz._inputs import checked_number
 from ddg_viz._layout import CANDIDATE_COLOURS
+from ddg_viz._render import NO_SHADOWS
 from ddg_viz._scene_data import Candidates
 from ddg_viz.panels._base import Panel
 
@@ -240,8 +241,7 @@ class GMPanel(Panel):
                     mesh.faces.astype(np.uint32),
                     color=tuple(int(x) for x in col),
                     opacity=(0.12 if self.replaying else 1.0) if is_sel else 0.3,
-                    cast_shadow=False,
-                    receive_shadow=False,
+                    **NO_SHADOWS,
                     visible=self._visible,
                 )
                 h.on_click(lambda _e, k=int(i): self.s.guard("Select", self.s.select_candidate, k))

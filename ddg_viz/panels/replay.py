@@ -51,6 +51,7 @@ from ddg.sim import (
 )
 from ddg.sim._timeline import OTHER, finger_of_links
 from ddg_viz._hands import HandRig, hand
+from ddg_viz._render import NO_SHADOWS
 from ddg_viz.panels._base import Panel
 
 SPEEDS = {"0.1×": 0.1, "0.25×": 0.25, "0.5×": 0.5, "1× (real time)": 1.0, "2×": 2.0}
@@ -412,6 +413,7 @@ class ReplayPanel(Panel):
                 mesh.vertices.astype(np.float32),
                 mesh.faces.astype(np.uint32),
                 color=(120, 140, 200),
+                **NO_SHADOWS,
             )
             self._object_scene = self.s.bundle
 

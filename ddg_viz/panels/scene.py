@@ -12,6 +12,7 @@ import numpy as np
 from ddg.geometry import matrix_to_quat
 from ddg_viz._colors import channels_rgb, depth_rgb
 from ddg_viz._layout import CLOUD_COLOURS
+from ddg_viz._render import NO_SHADOWS
 from ddg_viz.panels._base import Panel
 
 PROPOSING_VIEW = 0
@@ -111,7 +112,12 @@ class ScenePanel(Panel):
             h.remove()
         self.nodes.clear()
         self.nodes["table"] = self.scene.add_grid(
-            "/scene/table", width=1.0, height=1.0, cell_size=0.05, position=(0, 0, -0.0005)
+            "/scene/table",
+            width=1.0,
+            height=1.0,
+            cell_size=0.05,
+            position=(0, 0, -0.0005),
+            shadow_opacity=0.0,
         )
         mesh = b.object_mesh
         if mesh is not None:
@@ -122,6 +128,7 @@ class ScenePanel(Panel):
                 color=(180, 180, 200),
                 opacity=0.6,
                 visible=self.gui_mesh.value and self.shown,
+                **NO_SHADOWS,
             )
         for v in b.views:
             k = v.intrinsics
@@ -136,6 +143,7 @@ class ScenePanel(Panel):
                 position=T[:3, 3],
                 visible=False,
                 thickness=0.001,
+                **NO_SHADOWS,
             )
         self.on_view()
 

@@ -46,6 +46,7 @@ from ddg.opt import (
 )
 from ddg_viz._hands import HandRig, hand, posed_meshes
 from ddg_viz._inputs import read_number
+from ddg_viz._render import NO_SHADOWS
 from ddg_viz.panels._base import Panel
 
 LABELS = tuple(m.upper() for m in METHODS)
@@ -386,7 +387,7 @@ class TunePanel(Panel):
             np.asarray(mesh.faces, np.uint32),
             color=GHOST_COLOR,
             opacity=GHOST_OPACITY,
-            cast_shadow=False,
+            **NO_SHADOWS,
         )
 
     def show_iterate(self, k: int) -> None:
