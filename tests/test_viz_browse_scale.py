@@ -138,6 +138,7 @@ def test_browse_filter_sort_sql_and_open_on_a_2_4m_grasp_store(big_store, big_ap
                 'xpath=//label[normalize-space()="SQL filter"]/../../..//input'
             ).first
             field.fill(sql)
+            wait_for(lambda: br.gui_sql.value == sql, 60, "the typed SQL at the server")
             page.get_by_role("button", name="Apply SQL").click()
             wait_for(lambda: br.filters.get("sql") == sql and br.row_ids, 60, "the SQL filter")
             label = next(iter(br.row_ids))
@@ -153,6 +154,7 @@ def test_browse_filter_sort_sql_and_open_on_a_2_4m_grasp_store(big_store, big_ap
 
             # a bad SQL filter is one message and the table stays as it was
             field.fill("outcome = ")
+            wait_for(lambda: br.gui_sql.value == "outcome = ", 60, "the typed SQL at the server")
             page.get_by_role("button", name="Apply SQL").click()
             wait_for(lambda: any(x.error for x in s.notices), 60, "the SQL error")
             assert br.filters.get("sql") == sql
@@ -163,6 +165,7 @@ def test_browse_filter_sort_sql_and_open_on_a_2_4m_grasp_store(big_store, big_ap
                 'xpath=//label[normalize-space()="Grasp id"]/../../..//input'
             ).first
             gid_field.fill(str(synthetic))
+            wait_for(lambda: br.gui_grasp_id.value == str(synthetic), 60, "the typed grasp id")
             errors = sum(x.error for x in s.notices)
             page.get_by_role("button", name="Open grasp").click()
             wait_for(lambda: sum(x.error for x in s.notices) > errors, 60, "the missing arrays")

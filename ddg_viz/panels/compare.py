@@ -293,13 +293,18 @@ class ComparePanel(Panel):
             o = c.outcome[i]
             rgb = OUTCOME_RGB.get(o, OUTCOME_RGB[None])
             return (
-                f'<td style="background:rgb{rgb};color:#fff;text-align:center">'
-                f"{o or 'unsimulated'}</td>"
+                f'<td style="background:rgb{rgb};color:#fff;text-align:center;overflow:hidden;'
+                f'text-overflow:ellipsis">{o or "unsimulated"}</td>'
             )
 
         def cand(i: int) -> str:
             bold = "font-weight:700;" if sel is not None and int(i) == sel else ""
-            return f'<td style="{bold}">#{int(i)}</td><td style="{bold}">{c.type_name(i)}</td>'
+            name = c.type_name(i)
+            clip = "overflow:hidden;text-overflow:ellipsis"  # narrow panels: no overlap
+            return (
+                f'<td style="{bold}">#{int(i)}</td>'
+                f'<td style="{bold}{clip}" title="{name}">{name}</td>'
+            )
 
         cols = ['<col style="width:34px">', '<col style="width:38px">', "<col>"]
         cols.append('<col style="width:62px">')
@@ -316,7 +321,7 @@ class ComparePanel(Panel):
             row = f"<td>{rank + 1}</td>{cand(a)}{out_cell(a)}"
             if em is not None:
                 b = int(em[rank])
-                row += f"{cand(b)}<td>{r.scores[b]:.2f}</td>{out_cell(b)}"
+                row += f'{cand(b)}<td style="overflow:hidden">{r.scores[b]:.2f}</td>{out_cell(b)}'
             rows.append(f"<tr>{row}</tr>")
         note = ""
         if em is None:
