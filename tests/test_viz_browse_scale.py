@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import shutil
 
-import numpy as np
 import pytest
-from test_viz_browser import ARGS, CHROMIUM, screenshots_on_failure, wait_for
+from test_viz_browser import ARGS, CHROMIUM, screenshots_on_failure, text_input, wait_for
+from test_viz_browser import pick as browser_pick
 
 from ddg.data import Dataset, browse
 
@@ -32,32 +32,15 @@ PER_SHARD = 2_000
 def write_index_only(root, first: int, n: int) -> None:
     """Synthetic scenes ``first .. first + n − 1`` as one shard of index rows, no arrays."""
     from ddg.data._layout import Layout
-    from ddg.data._schema import GRASP_BITS, GRASPS_SCHEMA, SCENES_SCHEMA
     from ddg.data._synthetic import synthetic_batch
-    from ddg.data._writer import _table, _write_parquet
+    from ddg.data._writer import _write_parquet, batch_tables
 
     scenes, grasps, _arrays = synthetic_batch(first, n, seed=1)
-    counts = scenes["n_grasps"]
-    total = int(counts.sum())
-    starts = counts.cumsum() - counts
-    index = scenes["scene_index"]
-    k = np.arange(total) - starts.repeat(counts)
     shard = f"b-index-only-{first:06d}"
-    g = {
-        **grasps,
-        "grasp_id": (index.repeat(counts) << GRASP_BITS) | k,
-        "array_shard": [shard] * total,
-        "array_row": np.arange(total, dtype=np.int32),
-    }
-    s = {
-        **scenes,
-        "array_shard": [shard] * n,
-        "grasp_row": starts,
-        "view_row": np.zeros(n, np.int32),
-    }
+    scene_table, grasp_table = batch_tables(scenes, grasps, shard)
     layout = Layout(root)
-    _write_parquet(_table(g, total, GRASPS_SCHEMA), layout.grasps_file(shard))
-    _write_parquet(_table(s, n, SCENES_SCHEMA), layout.scenes_file(shard))
+    _write_parquet(grasp_table, layout.grasps_file(shard))
+    _write_parquet(scene_table, layout.scenes_file(shard))
 
 
 @pytest.fixture(scope="module")
@@ -85,8 +68,7 @@ def big_app(big_store):
 
 
 def pick(page, label: str, option: str) -> None:
-    page.get_by_label(label, exact=True).click()
-    page.get_by_role("option", name=option, exact=True).first.click()
+    browser_pick(page, label, option, exact=True)
 
 
 def test_browse_filter_sort_sql_and_open_on_a_2_4m_grasp_store(big_store, big_app):
@@ -134,9 +116,7 @@ def test_browse_filter_sort_sql_and_open_on_a_2_4m_grasp_store(big_store, big_ap
             sql = "scene_id IN (" + ", ".join(f"'{d}'" for d in demo_sids) + ")"
             sql += " AND outcome = 'success'"
             page.get_by_text("More filters", exact=False).first.click()
-            field = page.locator(
-                'xpath=//label[normalize-space()="SQL filter"]/../../..//input'
-            ).first
+            field = text_input(page, "SQL filter")
             field.fill(sql)
             wait_for(lambda: br.gui_sql.value == sql, 60, "the typed SQL at the server")
             page.get_by_role("button", name="Apply SQL").click()
@@ -161,9 +141,7 @@ def test_browse_filter_sort_sql_and_open_on_a_2_4m_grasp_store(big_store, big_ap
 
             # a grasp whose arrays are absent: one clear message, the open scene stays
             open_sid = s.bundle.scene_id
-            gid_field = page.locator(
-                'xpath=//label[normalize-space()="Grasp id"]/../../..//input'
-            ).first
+            gid_field = text_input(page, "Grasp id")
             gid_field.fill(str(synthetic))
             wait_for(lambda: br.gui_grasp_id.value == str(synthetic), 60, "the typed grasp id")
             errors = sum(x.error for x in s.notices)

@@ -102,9 +102,14 @@ def screenshots_on_failure(name: str, *pages):
         raise
 
 
-def pick(page, label: str, option: str) -> None:
+def pick(page, label: str, option: str, exact: bool = False) -> None:
     page.get_by_label(label, exact=True).click()
-    page.get_by_role("option", name=option).first.click()
+    page.get_by_role("option", name=option, exact=exact).first.click()
+
+
+def text_input(page, label: str):
+    """A viser text field by its label (its <label for> names no input id)."""
+    return page.locator(f'xpath=//label[normalize-space()="{label}"]/../../..//input').first
 
 
 def canvas_is_drawn(page) -> bool:

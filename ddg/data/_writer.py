@@ -330,25 +330,11 @@ class DatasetWriter:
                     f"batch {name} must be ({n}, {N_WAYPOINTS}, {self._hand_dim}) float32"
                 )
         shard = "b-" + hashlib.sha1("\n".join(sids).encode()).hexdigest()[:16]
-        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        k = np.arange(n, dtype=np.int64) - np.repeat(starts, counts)
-        ids = (np.repeat(index, counts) << GRASP_BITS) | k
-        g = {
-            **grasps,
-            "grasp_id": ids,
-            "array_shard": [shard] * n,
-            "array_row": np.arange(n, dtype=np.int32),
-        }
-        for c in ("rec_frame_start", "rec_frames", "rec_contact_start", "rec_contacts"):
-            g.setdefault(c, np.zeros(n, np.int64))
-        s = {**scenes, "array_shard": [shard] * len(sids), "grasp_row": starts}
-        s.setdefault("view_row", np.zeros(len(sids), np.int32))
-        self._commit(
-            shard, _table(s, len(sids), SCENES_SCHEMA), _table(g, n, GRASPS_SCHEMA), dict(arrays)
-        )
+        scene_table, grasp_table = batch_tables(scenes, grasps, shard)
+        self._commit(shard, scene_table, grasp_table, dict(arrays))
         known = self._load_known()
         known.update(zip(sids, index.tolist(), strict=True))
-        return ids
+        return grasp_table.column("grasp_id").to_numpy()
 
     def _claim_index(self, index: int, scene_id: str) -> None:
         if not 0 <= index < 1 << (63 - GRASP_BITS):
@@ -387,6 +373,31 @@ class DatasetWriter:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def batch_tables(
+    scenes: Mapping[str, Sequence], grasps: Mapping[str, Sequence], shard: str
+) -> tuple[pa.Table, pa.Table]:
+    """The scenes and grasps index tables of a :meth:`DatasetWriter.write_batch` batch whose
+    arrays are (or would be) the array shard ``shard``: grasp ids from each scene's
+    ``scene_index`` and the grasp's place in its scene, array rows in batch order, absent
+    nullable columns filled. No check, no I/O."""
+    index = np.asarray(scenes["scene_index"], np.int64)
+    counts = np.asarray(scenes["n_grasps"], np.int64)
+    n, n_scenes = int(counts.sum()), len(index)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+    k = np.arange(n, dtype=np.int64) - np.repeat(starts, counts)
+    g = {
+        **grasps,
+        "grasp_id": (np.repeat(index, counts) << GRASP_BITS) | k,
+        "array_shard": [shard] * n,
+        "array_row": np.arange(n, dtype=np.int32),
+    }
+    for c in ("rec_frame_start", "rec_frames", "rec_contact_start", "rec_contacts"):
+        g.setdefault(c, np.zeros(n, np.int64))
+    s = {**scenes, "array_shard": [shard] * n_scenes, "grasp_row": starts}
+    s.setdefault("view_row", np.zeros(n_scenes, np.int32))
+    return _table(s, n_scenes, SCENES_SCHEMA), _table(g, n, GRASPS_SCHEMA)
 
 
 def _table(columns: Mapping[str, Sequence], n: int, schema: pa.Schema) -> pa.Table:
