@@ -443,19 +443,25 @@ class ReplayPanel(Panel):
             if time.monotonic() - t0 > timeout:
                 raise DdgError(f"the replay's background job took over {timeout:.0f} s")
 
+    def _background_latest(self, what: str, status: str, compute, apply) -> None:
+        """``compute()`` in the background under ``status``; ``apply(result)`` only if no
+        other trial was loaded meanwhile (a stale result is dropped)."""
+        token = self._token
+        self.gui_status.content = status
+
+        def job() -> None:
+            out = compute()
+            if token == self._token:
+                apply(out)
+
+        self._background(what, job)
+
     def _table_bg(self) -> None:
         if self.s.bundle is None:
             return
-        token, rec, scene = self._token, self.recording, self.s.bundle.scene
-        self.gui_status.content = (
-            "*Table contacts: deriving them from the recorded poses (the first trial of a "
-            "scene builds its physics model: seconds to a minute)…*"
-        )
+        rec, scene = self.recording, self.s.bundle.scene
 
-        def job() -> None:
-            tab = table_contacts(scene, rec)
-            if token != self._token:
-                return
+        def apply(tab) -> None:
             self.table = tab
             if self.cause == "collided_table":
                 self.moment = cause_moment(rec, self.cause, table=tab)
@@ -466,24 +472,29 @@ class ReplayPanel(Panel):
                 self._plots()
                 self._draw_contacts(self.frame)
 
-        self._background("Table contacts", job)
-
-    def _precheck_bg(self, waypoints, title, outcome, cause) -> None:
-        token, scene = self._token, self.s.bundle.scene
-        self.gui_status.content = (
-            "*Replaying the table precheck (kinematic; the first use of a scene builds its "
-            "physics model: seconds to a minute)…*"
+        self._background_latest(
+            "Table contacts",
+            "*Table contacts: deriving them from the recorded poses (the first trial of a "
+            "scene builds its physics model: seconds to a minute)…*",
+            lambda: table_contacts(scene, rec),
+            apply,
         )
 
-        def job() -> None:
-            sweep = precheck_sweep(scene, waypoints)
-            if token != self._token:
-                return
+    def _precheck_bg(self, waypoints, title, outcome, cause) -> None:
+        scene = self.s.bundle.scene
+
+        def apply(sweep) -> None:
             self._set_trial(sweep.recording, title, outcome, cause, sweep.table, kinematic=True)
             if self.moment is not None:
                 self.show_frame(self.moment.frame)
 
-        self._background("Table precheck", job)
+        self._background_latest(
+            "Table precheck",
+            "*Replaying the table precheck (kinematic; the first use of a scene builds its "
+            "physics model: seconds to a minute)…*",
+            lambda: precheck_sweep(scene, waypoints),
+            apply,
+        )
 
     def _table_status(self) -> None:
         tab = self.table
