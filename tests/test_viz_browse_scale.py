@@ -45,12 +45,11 @@ def write_index_only(root, first: int, n: int) -> None:
 
 @pytest.fixture(scope="module")
 def big_store(tmp_path_factory):
-    from ddg_viz._defaults import DEMO_DATA
+    from test_viz_session import demo_data_or_skip
 
-    if not (DEMO_DATA / "meta" / "info.json").is_file():
-        pytest.skip(f"no bundled demo store at {DEMO_DATA}")
+    demo = demo_data_or_skip()
     root = tmp_path_factory.mktemp("big") / "store"
-    shutil.copytree(DEMO_DATA, root)
+    shutil.copytree(demo, root)
     for first in range(1_000, 1_000 + SYNTHETIC_SCENES, PER_SHARD):
         write_index_only(root, first, PER_SHARD)
     return root

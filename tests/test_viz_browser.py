@@ -56,12 +56,11 @@ def browser():
 @pytest.fixture(scope="module")
 def app(tmp_path_factory):
     """The app on the bundled demo store, with an untrained EM1 lite checkpoint to rank with."""
-    from test_viz_session import free_port, save_lite_checkpoint
+    from test_viz_session import demo_data_or_skip, free_port, save_lite_checkpoint
 
     from ddg_viz._defaults import DEMO_DATA
 
-    if not (DEMO_DATA / "meta" / "info.json").is_file():
-        pytest.skip(f"no bundled demo store at {DEMO_DATA}")
+    demo_data_or_skip()
     em_dir = tmp_path_factory.mktemp("vizb-em")
     save_lite_checkpoint(em_dir)
     a = App(DEMO_DATA, em_dir, Layout(name="all", open=PANELS), port=free_port())

@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 import pytest
-from test_viz_session import free_port, save_lite_checkpoint
+from test_viz_session import demo_data_or_skip, free_port, save_lite_checkpoint
 
 from ddg.errors import DdgError
 from ddg.eval import (
@@ -87,8 +87,7 @@ def test_sample_scenes_is_bounded_deterministic_and_stable_under_a_narrower_filt
 def demo_ds():
     from ddg.data import Dataset
 
-    if not (DEMO_DATA / "meta" / "info.json").is_file():
-        pytest.skip(f"no bundled demo store at {DEMO_DATA}")
+    demo_data_or_skip()
     with Dataset.open(DEMO_DATA) as ds:
         yield ds
 
@@ -213,8 +212,7 @@ def tiny_app(tmp_path_factory, em_dir):
 
 @pytest.fixture(scope="module")
 def bundled(em_dir):
-    if not (DEMO_DATA / "meta" / "info.json").is_file():
-        pytest.skip(f"no bundled demo store at {DEMO_DATA}")
+    demo_data_or_skip()
     a = App(DEMO_DATA, em_dir, "browse", port=free_port())
     yield a
     a.stop()
@@ -351,8 +349,7 @@ def test_a_bad_filter_or_max_scenes_is_a_notification(tiny_app):
 def page_app(em_dir):
     """A fresh app: server-side test sessions draw into the whole server, so a page of a
     shared app would show their widgets too."""
-    if not (DEMO_DATA / "meta" / "info.json").is_file():
-        pytest.skip(f"no bundled demo store at {DEMO_DATA}")
+    demo_data_or_skip()
     a = App(DEMO_DATA, em_dir, "browse", port=free_port())
     yield a
     a.stop()

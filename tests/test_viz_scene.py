@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_viz_session import free_port
+from test_viz_session import demo_data_or_skip, free_port
 
 from ddg.errors import DdgError
 from ddg_viz import App
@@ -16,8 +16,7 @@ from ddg_viz.panels.scene import view_label
 
 @pytest.fixture(scope="module")
 def app():
-    if not (DEMO_DATA / "meta" / "info.json").is_file():
-        pytest.skip(f"no bundled demo store at {DEMO_DATA}")
+    demo_data_or_skip()
     a = App(DEMO_DATA, "ddg/em/checkpoints", "browse", port=free_port())
     yield a
     a.stop()

@@ -19,6 +19,13 @@ from ddg_viz._layout import available
 from ddg_viz.app import is_loopback
 
 
+def demo_data_or_skip() -> Path:
+    """The bundled demo store's folder; skips the calling test or fixture when it is absent."""
+    if not (DEMO_DATA / "meta" / "info.json").is_file():
+        pytest.skip(f"no bundled demo store at {DEMO_DATA}")
+    return DEMO_DATA
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -61,8 +68,7 @@ def app(demo_store, em_dir):
 @pytest.fixture(scope="module")
 def bundled_app(em_dir):
     """The app on the bundled demo store (real GM1 grasps, simulated outcomes, recordings)."""
-    if not (DEMO_DATA / "meta" / "info.json").is_file():
-        pytest.skip(f"no bundled demo store at {DEMO_DATA}")
+    demo_data_or_skip()
     a = App(DEMO_DATA, em_dir, "browse", port=free_port())
     yield a
     a.stop()

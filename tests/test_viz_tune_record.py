@@ -14,7 +14,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from rerun.chunk import RrdReader  # noqa: E402
 from test_opt import HI, LO, _start, toy_objective  # noqa: E402
-from test_viz_session import free_port, save_lite_checkpoint  # noqa: E402
+from test_viz_session import (  # noqa: E402
+    demo_data_or_skip,
+    free_port,
+    save_lite_checkpoint,
+)
 
 from ddg.errors import ConfigError  # noqa: E402
 from ddg.geometry import quat_angle, quat_multiply  # noqa: E402
@@ -293,8 +297,7 @@ def test_record_defaults_to_a_recordings_folder_in_the_working_directory(
 
 @pytest.fixture(scope="module")
 def bundled_app(tmp_path_factory):
-    if not (DEMO_DATA / "meta" / "info.json").is_file():
-        pytest.skip(f"no bundled demo store at {DEMO_DATA}")
+    demo_data_or_skip()
     em = tmp_path_factory.mktemp("tr-em2")
     save_lite_checkpoint(em)
     a = App(DEMO_DATA, em, "browse", port=free_port())
