@@ -163,11 +163,16 @@ class App:
 
     def _first_scene(self, session: Session) -> None:
         """A new page opens a scene at once: the one the last closed page showed (a reload
-        resumes there, grasp included), else the first scene of the Browse list."""
+        resumes there, grasp included), else the first scene of the Browse list as the page
+        showed it on connecting. Nothing opens if the user opened a scene meanwhile."""
+        browse = session.panels.get("browse")
+        ids = list(browse.scene_ids) if browse is not None else []
         cam = getattr(session.api, "camera", None)
         t0 = time.monotonic()  # the canvas size frames the object: wait for the page's report
         while cam is not None and cam.update_timestamp == 0.0 and time.monotonic() - t0 < 10.0:
             time.sleep(0.05)
+        if session.bundle is not None:
+            return
         last = self.last_state
         if last and last.get("scene_id"):
             try:
@@ -175,7 +180,6 @@ class App:
                 return
             except DdgError as exc:  # the store changed under it: start fresh
                 log.info("not resuming %s: %s", last, exc)
-        ids = session.panels["browse"].scene_ids if "browse" in session.panels else []
         if ids:
             session.open_scene(ids[0])
 

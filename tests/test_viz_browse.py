@@ -203,6 +203,23 @@ def test_filters_sql_box_and_a_bad_clause_changes_nothing(s):
     assert br.filters == {} and br.counts["grasps"] == 800 and br.gui_sql.value == ""
 
 
+def test_a_table_refresh_keeps_sql_being_typed_and_clear_empties_it(s):
+    """A sort or filter that lands while SQL is typed but not applied must not wipe it (the
+    2.4M-store browser test met this: a slow sort's redraw emptied the field before Apply)."""
+    br = s.panels["browse"]
+    br.gui_sql.value = "gm_rank < 5"
+    br.gui_order.value = "descending"
+    br.gui_filters["outcome"].value = "failure"
+    assert br.gui_sql.value == "gm_rank < 5" and "sql" not in br.filters
+    br.gui_sql_apply.value = "Apply SQL"
+    assert br.filters["sql"] == "gm_rank < 5" and br.gui_sql.value == "gm_rank < 5"
+    br.set_filters({"outcome": "success"})  # a resumed filter without SQL shows none
+    assert br.gui_sql.value == ""
+    br.gui_sql.value = "gm_rank < 2"
+    br.gui_sql_apply.value = "Clear all"  # clears the filters; the table order stays
+    assert br.filters == {"order": "descending"} and br.gui_sql.value == ""
+
+
 def test_an_empty_filter_says_why_on_the_page(s):
     br = s.panels["browse"]
     br.gui_object.value = "zzz"
@@ -255,6 +272,18 @@ def test_scene_list_placeholder_and_open_scene(s):
     assert s.bundle.scene_id == br.scene_ids[0] == "bottle_022-0"
     br.gui_scenes.value = br.gui_scenes.options[2]
     assert s.bundle.scene_id == br.scene_ids[1]
+
+
+def test_the_first_scene_opens_only_when_the_user_opened_none(app, s, monkeypatch):
+    """A new page opens the Browse list's first scene in the background; a scene the user
+    opened before that runs stays (the 2.4M-store test met a page whose filter changed first)."""
+    monkeypatch.setattr(app, "last_state", None)
+    br = s.panels["browse"]
+    app._first_scene(s)
+    assert s.bundle.scene_id == br.scene_ids[0]
+    s.open_scene(br.scene_ids[2])
+    app._first_scene(s)
+    assert s.bundle.scene_id == br.scene_ids[2]
 
 
 def test_set_filters_resumes_filter_and_sort(s):

@@ -111,7 +111,9 @@ def test_browse_filter_sort_sql_and_open_on_a_2_4m_grasp_store(big_store, big_ap
 
             # a validated SQL filter narrows to the demo scenes; a row opens and replays
             pick(page, "Outcome", "(any)")
+            wait_for(lambda: "outcome" not in br.filters, 60, "the outcome filter cleared")
             pick(page, "Order", "ascending")
+            wait_for(lambda: not br.descending, 60, "ascending order")
             sql = "scene_id IN (" + ", ".join(f"'{d}'" for d in demo_sids) + ")"
             sql += " AND outcome = 'success'"
             page.get_by_text("More filters", exact=False).first.click()

@@ -91,6 +91,7 @@ class BrowsePanel(Panel):
         self.last_export = None
         self._lock = threading.Lock()
         self._gen = 0
+        self._shown_text: dict[str, str | None] = {"sql": "", "object_id": ""}
         ds = app.dataset
         self.em_columns = stored_em_columns(ds) if ds is not None else ()
         self.gui_status = self.gui.add_markdown(
@@ -193,6 +194,7 @@ class BrowsePanel(Panel):
 
     def _on_sql(self, _event) -> None:
         if self.gui_sql_apply.value == "Clear all":
+            self._shown_text = dict.fromkeys(self._shown_text)  # the fields empty too
             self._request("Clear", {})
             return
         self._request("SQL filter", {**self._widget_filters(), "sql": self.gui_sql.value})
@@ -415,12 +417,20 @@ class BrowsePanel(Panel):
                 if v not in h.options:
                     h.options = (*h.options, v)
                 h.value = v
-            self.gui_object.value = self.filters.get("object_id", "")
+            self._show_text(self.gui_object, "object_id")
             em = self.filters.get("disagree", OFF)
             if em not in self.gui_disagree.options:
                 self.gui_disagree.options = (*self.gui_disagree.options, em)
             self.gui_disagree.value = em
-            self.gui_sql.value = self.filters.get("sql", "")
+            self._show_text(self.gui_sql, "sql")
+
+    def _show_text(self, handle, key: str) -> None:
+        """Show an applied text filter in its field only when it changed: a table refresh
+        (another filter, sort or page) must not wipe what the user is typing there."""
+        applied = self.filters.get(key, "")
+        if applied != self._shown_text[key]:
+            self._shown_text[key] = applied
+            handle.value = applied
 
     def _table_html(self, res) -> str:
         return table_html(res.page, self.em_columns, self.s.selected_grasp_id())
