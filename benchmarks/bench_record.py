@@ -2,7 +2,10 @@
 
 (a) ``record_scene`` on the store scene with the most recorded trial frames (the demo store's
     largest; every demo scene has 100 GM1 grasps): wall time and file size, scene + 100
-    candidates + ranking + every stored trial.
+    candidates + ranking + every stored trial, as written today (the best 10 ranks in full,
+    the rest as skeletons and key frames) and in full (``full=None``: every candidate a hand
+    mesh and every trial frame, the former default), in the same run. Goals (issue #18):
+    <= 10 MB and <= 3 s.
 (b) The same scene's trials alone, logged twice into separate files in this run: column-wise
     (``log_trial``, ``rr.send_columns``) and the row-wise baseline (``log_trial_per_frame``,
     one ``rec.log`` per entity and frame). Reported: the baseline / columnar time ratio and
@@ -26,9 +29,10 @@ import rerun as rr  # noqa: E402
 
 from ddg.data import Dataset  # noqa: E402
 from ddg.hands import load_hand  # noqa: E402
-from ddg.record import log_trial, log_trial_per_frame, record_scene  # noqa: E402
+from ddg.record import FULL_MESHES, log_trial, log_trial_per_frame, record_scene  # noqa: E402
 
 GOAL_RATIO = 5.0
+GOAL_MB, GOAL_S = 10.0, 3.0
 
 
 def _largest_scene(ds: Dataset) -> str:
@@ -71,14 +75,20 @@ def main() -> None:
     hand = load_hand(ds.info["hand"]["name"])
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        times = []
-        for _ in range(args.repeat):
-            t0 = time.perf_counter()
-            s = record_scene(tmp / "scene.rrd", ds, sid)
-            times.append(time.perf_counter() - t0)
-        print(f"(a) record_scene {sid}: {s.n_candidates} candidates, {s.n_trials} trials, "
-              f"{s.n_views} views: best {min(times):.2f} s of {args.repeat}, "
-              f"{s.bytes / 1e6:.1f} MB")  # fmt: skip
+        got = {}
+        for label, full in (("today", FULL_MESHES), ("all in full", None)):
+            times = []
+            for _ in range(args.repeat):
+                t0 = time.perf_counter()
+                s = record_scene(tmp / "scene.rrd", ds, sid, full=full)
+                times.append(time.perf_counter() - t0)
+            got[label] = (min(times), s.bytes)
+            print(f"(a) record_scene {sid} ({label}): {s.n_candidates} candidates, "
+                  f"{s.n_trials} trials, {s.n_views} views: best {min(times):.2f} s of "
+                  f"{args.repeat}, {s.bytes / 1e6:.1f} MB")  # fmt: skip
+        (t_new, b_new), (t_old, b_old) = got["today"], got["all in full"]
+        print(f"    today vs all in full: {b_old / b_new:.1f}x smaller, {t_old / t_new:.1f}x "
+              f"faster (goals: <= {GOAL_MB:.0f} MB, <= {GOAL_S:.0f} s)")  # fmt: skip
         trials = _trials(ds, sid)
         frames = sum(r.n_frames for r, _ in trials)
         cols = min(_log_all(log_trial, hand, trials, tmp / "c.rrd") for _ in range(args.repeat))

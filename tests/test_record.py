@@ -21,9 +21,11 @@ from rerun.chunk import RrdReader  # noqa: E402
 from ddg._commands.record import Record  # noqa: E402
 from ddg.errors import ConfigError, DatasetError, DdgError  # noqa: E402
 from ddg.record import (  # noqa: E402
+    FULL_MESHES,
     GraspSelection,
     build_blueprint,
     crop_pinhole,
+    key_frames,
     load_layout,
     log_densities,
     log_trial,
@@ -78,6 +80,18 @@ def _rows(path: Path) -> tuple[set[str], Counter]:
     return paths, rows
 
 
+def _bar_scores(path: Path, prefix: str) -> np.ndarray:
+    """Score per rank of a ranking's static bar charts (one per outcome, 0 at other ranks)."""
+    total = None
+    for c in _chunks(path):
+        if c.entity_path == prefix or c.entity_path.startswith(prefix + "/"):
+            (tensor,) = c.to_record_batch().column("BarChart:values").to_pylist()[0]
+            v = np.asarray(tensor["buffer"], np.float64)
+            total = v if total is None else total + v
+    assert total is not None, f"no bar chart under {prefix}"
+    return total
+
+
 def _rerun(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([_RERUN, *args], capture_output=True, text=True, env=_ENV, timeout=60)
 
@@ -96,19 +110,49 @@ def test_recording_holds_the_scene_candidates_ranking_and_trials(recorded):
     n = len(kw["grasps"])
     for p in ("/world/table", "/world/object", "/world/cameras/view_00", "/world/clouds/view_02"):
         assert p in paths
-    assert {f"/world/candidates/rank_{r:02d}" for r in range(n)} <= paths
-    assert rows[("/ranking/gm", "rank")] == n
+    # the best FULL_MESHES ranks are hand meshes, the rest skeletons under candidates/more
+    assert n > FULL_MESHES
+    assert {f"/world/candidates/rank_{r:02d}" for r in range(FULL_MESHES)} <= paths
+    assert {f"/world/candidates/more/rank_{r:02d}" for r in range(FULL_MESHES, n)} <= paths
+    # the ranking is static bars per outcome (shown on any timeline): every rank in one of them
+    bars = [p for p in paths if p.startswith("/ranking/gm/")]
+    assert bars and not [k for k in rows if k[0].startswith("/ranking")]
     # the gm rank is the order: rank r is the grasp with gm_rank r, whose recording is recs[r]
     recs = kw["recordings"]
     assert summary.n_candidates == n and summary.n_trials == sum(r is not None for r in recs)
     for r, rec in enumerate(recs):
         root = f"/world/trials/rank_{r:02d}"
         if rec is None:
-            assert f"{root}/hand/palm" not in paths
+            assert f"{root}/hand/palm" not in paths and f"{root}/skeleton" not in paths
             continue
-        for e in ("hand/palm", "hand/thumb_distal", "object", "contacts", "forces"):
-            assert rows[(f"{root}/{e}", "sim_time")] == rec.n_frames, e
+        if r < FULL_MESHES:  # in full: every frame
+            for e in ("hand/palm", "hand/thumb_distal", "object", "contacts", "forces"):
+                assert rows[(f"{root}/{e}", "sim_time")] == rec.n_frames, e
+        else:  # key frames: phase changes and the last frame, no meshes
+            k = len(key_frames(rec))
+            assert 2 <= k < rec.n_frames and f"{root}/hand/palm" not in paths
+            for e in ("skeleton", "object", "contacts"):
+                assert rows[(f"{root}/{e}", "sim_time")] == k, e
         assert rows[(f"{root}/events", "sim_time")] >= 2  # phase changes + outcome
+
+
+def test_recording_opens_on_sim_time_framed_on_the_object(recorded, store):
+    """The blueprint picks sim_time (every view has data at first open) and starts each 3-D
+    view's eye on the object, at a distance where it fills a good part of the view."""
+    out, _, kw = recorded
+    names = set()
+    eye = None
+    for c in _chunks(out, blueprint=True):
+        batch = c.to_record_batch()
+        names.update(batch.schema.names)
+        for col in batch.schema.names:
+            if col.endswith("EyeControls3D:position"):
+                eye = np.asarray(batch.column(col).to_pylist()[0], np.float64).ravel()
+    timeline = [n for n in names if n.endswith("TimePanelBlueprint:timeline")]
+    assert timeline, sorted(n for n in names if "TimePanel" in n)
+    assert eye is not None
+    centre = kw["scene"].position
+    assert 0.2 < np.linalg.norm(eye - centre) < 1.0
 
 
 def test_hand_meshes_are_static_and_only_transforms_move(recorded):
@@ -158,7 +202,7 @@ def test_top_n_and_ids_keep_the_ranking_order(store, tmp_path):
     ids = ids.column("grasp_id").to_pylist()
     s = record_scene(tmp_path / "top.rrd", ds, sid, grasps="top:3", trials=False)
     paths, rows = _rows(tmp_path / "top.rrd")
-    assert s.n_candidates == 3 and rows[("/ranking/gm", "rank")] == 3
+    assert s.n_candidates == 3 and len(_bar_scores(tmp_path / "top.rrd", "/ranking/gm")) == 3
     assert "/world/candidates/rank_03" not in paths and not any("trials" in p for p in paths)
     sel = GraspSelection.parse(f"{ids[5]},{ids[1]}")
     s = record_scene(tmp_path / "ids.rrd", ds, sid, grasps=sel, trials=False)
@@ -183,7 +227,7 @@ def test_per_frame_baseline_logs_the_same_rows_as_send_columns(store, tmp_path):
     assert counts[0] == counts[1] and len(counts[0]) == 16 + 4
 
 
-def test_tuning_and_densities_log_on_their_timelines(tmp_path):
+def test_tuning_and_densities_are_logged(tmp_path):
     from ddg.hands import load_hand
     from ddg.opt import TuneResult
 
@@ -204,8 +248,10 @@ def test_tuning_and_densities_log_on_their_timelines(tmp_path):
     rec.flush()
     rec.disconnect()
     paths, rows = _rows(tmp_path / "tune.rrd")
-    assert rows[("/tune/ga1/score", "iteration")] == k + 1
+    # the iterates move on `iteration`; the scores and the tuned grasp are static
+    assert np.allclose(_bar_scores(tmp_path / "tune.rrd", "/tune/ga1/score"), result.scores)
     assert rows[("/world/tune/ga1/hand/palm", "iteration")] == k + 1
+    assert "/world/tune/ga1/final/palm" in paths
     assert {"/world/densities/palm", "/world/densities/fore_distal"} <= paths
 
 
@@ -247,9 +293,5 @@ def test_em_checkpoint_ranks_by_descending_success_probability(tmp_path):
     with Dataset.open(tmp_path / "s") as ds:
         s = record_scene(tmp_path / "em.rrd", ds, kw["scene"].scene_id, em=ckpt, trials=False)
     assert s.ranker == "EM em1" and s.n_candidates == 8
-    (scores,) = [
-        np.concatenate(c.to_record_batch().column("Scalars:scalars").to_pylist())
-        for c in _chunks(tmp_path / "em.rrd")
-        if c.entity_path == "/ranking/em" and not c.is_static
-    ]
+    scores = _bar_scores(tmp_path / "em.rrd", "/ranking/em")
     assert len(scores) == 8 and np.all(np.diff(scores) <= 0)

@@ -264,7 +264,9 @@ def test_record_writes_what_the_page_shows_without_overwriting(app, tmp_path, mo
     k = len(s.top())
     assert {f"/world/candidates/rank_{r:02d}" for r in range(k)} <= paths
     assert f"/world/candidates/rank_{k:02d}" not in paths  # only what is shown
-    assert rows[("/ranking/em1_lite", "rank")] == len(s.candidates)  # the whole ranking
+    from test_record import _bar_scores
+
+    assert len(_bar_scores(out, "/ranking/em1_lite")) == len(s.candidates)  # the whole ranking
     assert {"/world/cameras/view_00", f"/world/clouds/view_{s.view_id:02d}"} <= paths
     assert any("em_rank" in c for c in cols["/world/candidates/rank_00"])
     assert rows[("/world/tune/ga1/hand/palm", "iteration")] == 7

@@ -28,6 +28,9 @@ class Record:
     """Blueprint layout file (default: layouts/rerun_scene.toml)."""
     trials: bool = True
     """Also log each grasp's stored trial (--no-trials: candidates and ranking only)."""
+    full: int = 10
+    """Ranks drawn in full: hand meshes and every trial frame. The others are skeletons and
+    their trials' key frames (phase changes, the end), which keeps files small; -1: all."""
     json: bool = False
     """Print JSON instead of a summary line."""
 
@@ -39,7 +42,7 @@ class Record:
         with Dataset.open(self.data) as ds:
             s = record_scene(
                 self.out, ds, self.scene, grasps=self.grasps, view_id=self.view, em=self.em,
-                layout=self.layout, trials=self.trials,
+                layout=self.layout, trials=self.trials, full=None if self.full < 0 else self.full,
             )  # fmt: skip
         if self.json:
             emit_json({k: str(v) if isinstance(v, Path) else v

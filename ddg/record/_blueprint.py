@@ -3,8 +3,12 @@
 A layout is a tree: ``root`` names a ``[group.NAME]`` (``kind`` horizontal | vertical | grid |
 tabs, ``items``, optional ``shares``); each item names another group or a ``[view.NAME]``
 (``type`` 3d | 2d | timeseries | textlog | barchart, ``title``, ``origin``, optional
-``contents``, a list of rerun query expressions). Origins and contents may use the placeholders
-``{trial}``, ``{view}`` and ``{cloud}``, filled from :class:`LayoutContext`.
+``contents``, a list of rerun query expressions; optional ``hidden``, entity paths in the view
+but drawn off at first, which the user can switch on in the blueprint panel). Origins and
+contents may use the placeholders
+``{trial}``, ``{view}`` and ``{cloud}``, filled from :class:`LayoutContext`. ``timeline``
+(default ``sim_time``) is the timeline the viewer opens on; every 3-D view starts with the eye
+of the context (on the object) when it has one.
 """
 
 from __future__ import annotations
@@ -40,9 +44,11 @@ _VIEWS = {
     "textlog": rrb.TextLogView,
     "barchart": rrb.BarChartView,
 }
-_TOP_KEYS = {"name", "description", "root", "group", "view"}
+_TOP_KEYS = {"name", "description", "root", "timeline", "group", "view"}
+#: The timeline a recording opens on unless its layout names another.
+DEFAULT_TIMELINE = "sim_time"
 _GROUP_KEYS = {"kind", "items", "shares"}
-_VIEW_KEYS = {"type", "title", "origin", "contents"}
+_VIEW_KEYS = {"type", "title", "origin", "contents", "hidden"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,6 +61,10 @@ class LayoutContext:
     """``{view}``: the camera whose depth image the 2-D view shows."""
     cloud: str = "world/clouds/view_00"
     """``{cloud}``: the point cloud the 3-D views show."""
+    eye: tuple[float, float, float] | None = None
+    """Where the 3-D views' eye starts (world, m); None: rerun's own framing."""
+    look: tuple[float, float, float] | None = None
+    """The point the eye looks at (the object's centre)."""
 
 
 def load_layout(path: str | Path | None = None) -> dict:
@@ -91,7 +101,11 @@ def load_layout(path: str | Path | None = None) -> dict:
     if root not in groups:
         raise ConfigError(f"{path}: root {root!r} is not a group; groups: {known(groups)}")
     _check_tree(root, groups, views, path, ())
-    return {"name": raw.get("name", path.stem), "root": root, "group": groups, "view": views}
+    timeline = raw.get("timeline", DEFAULT_TIMELINE)
+    if not isinstance(timeline, str) or not timeline:
+        raise ConfigError(f"{path}: timeline must be a timeline name; got {timeline!r}")
+    return {"name": raw.get("name", path.stem), "root": root, "timeline": timeline,
+            "group": groups, "view": views}  # fmt: skip
 
 
 def _check_keys(table: dict, valid: set[str], where: str, path: Path) -> None:
@@ -120,6 +134,13 @@ def _build(name: str, layout: dict, ctx: LayoutContext):
         kwargs = {"origin": _fill(v.get("origin", "/"), ctx), "name": v.get("title", name)}
         if "contents" in v:
             kwargs["contents"] = [_fill(c, ctx) for c in v["contents"]]
+        if "hidden" in v:  # in the view (its blueprint tree can show them) but drawn off
+            hide = rrb.EntityBehavior(visible=False)
+            kwargs["overrides"] = {_fill(h, ctx): hide for h in v["hidden"]}
+        if v["type"] == "3d" and ctx.eye is not None and ctx.look is not None:
+            kwargs["eye_controls"] = rrb.archetypes.EyeControls3D(
+                position=ctx.eye, look_target=ctx.look, eye_up=(0.0, 0.0, 1.0)
+            )
         return _VIEWS[v["type"]](**kwargs)
     g = layout["group"][name]
     children = [_build(item, layout, ctx) for item in g["items"]]
@@ -136,4 +157,5 @@ def build_blueprint(
     if not isinstance(layout, dict):
         layout = load_layout(layout)
     root = _build(layout["root"], layout, context or LayoutContext())
-    return rrb.Blueprint(root, collapse_panels=False)
+    timeline = rrb.TimePanel(timeline=layout.get("timeline", DEFAULT_TIMELINE))
+    return rrb.Blueprint(root, timeline, collapse_panels=False)

@@ -24,7 +24,7 @@ import rerun as rr
 from ddg.errors import ConfigError
 from ddg.record._blueprint import LayoutContext, build_blueprint, load_layout
 from ddg.record._ranking import log_ranking
-from ddg.record._scene import log_candidates, log_scene
+from ddg.record._scene import log_candidates, log_scene, scene_framing
 from ddg.record._store import APPLICATION_ID, RecordSummary
 from ddg.record._style import view_name
 from ddg.record._trial import log_trial, log_tuning
@@ -93,7 +93,7 @@ def record_arrays(
             ``scorer`` value).
         extra: per-candidate values logged with each (e.g. grasp_id, gm_rank, em_rank).
         ranking_scores, ranking_outcomes: the whole ranking in rank order (default: ``scores``
-            and ``extra["outcome"]``), logged on the ``rank`` timeline.
+            and ``extra["outcome"]``), logged as static bars (:func:`log_ranking`).
         tunings: tuning runs, each logged on the ``iteration`` timeline.
         trials: shown trials, each at ``world/trials/<name>`` on ``sim_time``; the blueprint's
             trial view shows the first.
@@ -117,10 +117,13 @@ def record_arrays(
     lay = copy.deepcopy(layout) if isinstance(layout, dict) else load_layout(layout)
     if trials and "trial" in lay["view"]:
         lay["view"]["trial"]["title"] = f"Trial: {trials[0].title}"
+    eye, look, crop = scene_framing(object_mesh, T_world_object, views, clouds, view_id)
     ctx = LayoutContext(
         trial=f"world/trials/{trials[0].name}" if trials else LayoutContext.trial,
         view=f"world/cameras/{view_name(view_id)}",
         cloud=f"world/clouds/{view_name(view_id)}",
+        eye=eye,
+        look=look,
     )
     values = dict(extra or {})
     values.setdefault("scorer", [ranker] * len(s))
@@ -131,7 +134,7 @@ def record_arrays(
     rec.send_blueprint(build_blueprint(lay, ctx), make_active=True, make_default=True)
     rec.send_recording_name(f"{scene_id} ({ranker})")
     log_scene(rec, object_mesh=object_mesh, T_world_object=T_world_object, views=views,
-              depth=depth, clouds=clouds)  # fmt: skip
+              depth=depth, clouds=clouds, crop=crop)  # fmt: skip
     log_candidates(rec, hand, w, s, extra=values)
     full = s if ranking_scores is None else np.asarray(ranking_scores, np.float64).ravel()
     outcomes = ranking_outcomes

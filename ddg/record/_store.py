@@ -17,9 +17,9 @@ from ddg.data import sql_literal
 from ddg.errors import ConfigError, DatasetError, DdgError, known
 from ddg.record._blueprint import LayoutContext, build_blueprint, load_layout
 from ddg.record._ranking import log_ranking
-from ddg.record._scene import log_candidates, log_scene
+from ddg.record._scene import FULL_MESHES, log_candidates, log_scene, scene_framing
 from ddg.record._style import rank_name, view_name
-from ddg.record._trial import log_trial
+from ddg.record._trial import log_trial, log_trial_keyframes
 
 __all__ = ["APPLICATION_ID", "GraspSelection", "RecordSummary", "record_scene"]
 
@@ -144,6 +144,7 @@ def record_scene(
     em: str | os.PathLike | None = None,
     layout: str | os.PathLike | dict | None = None,
     trials: bool = True,
+    full: int | None = FULL_MESHES,
     recording_id: str | None = None,
 ) -> RecordSummary:
     """Write ``out`` (.rrd): scene, ranked candidates, ranking, trials, and the blueprint.
@@ -156,6 +157,9 @@ def record_scene(
         em: an EM checkpoint to rank by instead of the stored GM rank.
         layout: a layout file or dict (default ``layouts/rerun_scene.toml``).
         trials: also log each kept grasp's stored trial recording on ``sim_time``.
+        full: ranks below this are drawn in full (hand meshes, every trial frame:
+            :func:`log_trial`); the rest as skeletons and key frames
+            (:func:`log_trial_keyframes`). None: every rank in full.
     """
     from ddg.hands import load_hand
 
@@ -191,10 +195,13 @@ def record_scene(
     T_world_object = pose_to_matrix(np.asarray(scene_row["position"]),
                                     np.asarray(scene_row["quat_wxyz"]))  # fmt: skip
     n = len(order)
+    eye, look, crop = scene_framing(obj_mesh, T_world_object, views, arrays["clouds"], view_id)
     ctx = LayoutContext(
         trial=f"world/trials/{rank_name(0, n)}",
         view=f"world/cameras/{view_name(view_id)}",
         cloud=f"world/clouds/{view_name(view_id)}",
+        eye=eye,
+        look=look,
     )
     blueprint = build_blueprint(lay, ctx)
 
@@ -204,12 +211,13 @@ def record_scene(
     rec.send_blueprint(blueprint, make_active=True, make_default=True)
     rec.send_recording_name(f"{scene_id} ({ranker})")
     log_scene(rec, object_mesh=obj_mesh, T_world_object=T_world_object, views=views,
-              depth=arrays["depth"], clouds=arrays["clouds"])  # fmt: skip
+              depth=arrays["depth"], clouds=arrays["clouds"],
+              crop=crop)  # fmt: skip
     kept = [rows[k] for k in order]
     extra = {c: [r[c] for r in kept] for c in ("grasp_id", "grasp_type_name", "gm_rank",
                                                "likelihood", "outcome", "view_id")}  # fmt: skip
     log_candidates(rec, hand, np.asarray(arrays["traj_world"])[local[order]], scores[order],
-                   extra=extra)  # fmt: skip
+                   extra=extra, full=full)  # fmt: skip
     log_ranking(rec, scores[order], name="em" if em is not None else "gm",
                 outcomes=[r["outcome"] for r in kept])  # fmt: skip
     n_trials = 0
@@ -219,8 +227,13 @@ def record_scene(
         recording = ds.grasp_arrays(row["grasp_id"])["recording"]
         if recording is None:
             continue
-        log_trial(rec, hand, recording, f"world/trials/{rank_name(r, n)}", object_mesh=obj_mesh,
-                  outcome=row["outcome"], cause=row["cause"])  # fmt: skip
+        path = f"world/trials/{rank_name(r, n)}"
+        if full is None or r < full:
+            log_trial(rec, hand, recording, path, object_mesh=obj_mesh, outcome=row["outcome"],
+                      cause=row["cause"])  # fmt: skip
+        else:
+            log_trial_keyframes(rec, hand, recording, path, outcome=row["outcome"],
+                                cause=row["cause"])  # fmt: skip
         n_trials += 1
     rec.flush()
     rec.disconnect()

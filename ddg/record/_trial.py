@@ -10,8 +10,9 @@ Hand link meshes are logged once (static, link frame); only their Transform3D mo
     <root>/forces          Arrows3D on sim_time, along the normal, length ∝ force
     <root>/events          TextLog: phase changes, then the outcome (WARN when not a success)
 
-A tuning run at ``world/tune/<method>``: ``hand/<link>`` on ``iteration``; its EM score as
-Scalars at ``tune/<method>/score``.
+A tuning run at ``world/tune/<method>``: ``hand/<link>`` on ``iteration``, ``final/<link>``
+the tuned grasp (static); its EM score per iteration as a static BarChart at
+``tune/<method>/score``.
 """
 
 from __future__ import annotations
@@ -31,8 +32,10 @@ from ddg.sim import PHASES
 __all__ = [
     "ITERATION",
     "SIM_TIME",
+    "key_frames",
     "log_hand_static",
     "log_trial",
+    "log_trial_keyframes",
     "log_trial_per_frame",
     "log_tuning",
 ]
@@ -147,6 +150,65 @@ def log_trial(
                     columns=rr.TextLog.columns(text=text, level=level), recording=rec)  # fmt: skip
 
 
+def key_frames(recording) -> np.ndarray:
+    """Frame indices where a trial's phase changes, and its last frame."""
+    ph = np.asarray(recording.phase)
+    if not len(ph):
+        return np.zeros(0, np.int64)
+    change = np.flatnonzero(np.r_[True, ph[1:] != ph[:-1]])
+    return np.unique(np.r_[change, len(ph) - 1]).astype(np.int64)
+
+
+def log_trial_keyframes(
+    rec: rr.RecordingStream,
+    hand,
+    recording,
+    root: str,
+    *,
+    outcome: str | None = None,
+    cause: str | None = None,
+) -> None:
+    """A trial's compact form: at each phase change and the last frame (:func:`key_frames`,
+    on ``sim_time``), the hand as a skeleton glyph in the outcome's colour, the object's
+    position as a point and that frame's contacts, then the same events as :func:`log_trial`.
+    About 1/30 of a full trial's bytes (no meshes, no per-frame poses), so a recording can hold
+    every trial of a scene (issue #18); :func:`log_trial` keeps the full motion.
+
+    Entity paths: ``<root>/skeleton`` (LineStrips3D), ``<root>/object`` (Points3D),
+    ``<root>/contacts`` (Points3D), ``<root>/events`` (TextLog).
+    """
+    from ddg.hands import skeleton_segments
+
+    w = _check(hand, recording)
+    frames = key_frames(recording)
+    if not len(frames):
+        return
+    index = rr.TimeColumn(SIM_TIME, duration=np.asarray(recording.time, np.float64)[frames])
+    bones = skeleton_segments(hand, w[frames]).astype(np.float32)  # (K, S, 2, 3)
+    color = OUTCOME_COLORS.get(outcome)
+    rr.send_columns(f"{root}/skeleton", indexes=[index],
+                    columns=rr.LineStrips3D.columns(strips=list(bones.reshape(-1, 2, 3)))
+                    .partition(np.full(len(frames), bones.shape[1])),
+                    recording=rec)  # fmt: skip
+    rec.log(f"{root}/skeleton", rr.LineStrips3D.from_fields(radii=0.0012, colors=color),
+            static=True)  # fmt: skip
+    obj = np.asarray(recording.object_pose, np.float32)[frames, :3]
+    rr.send_columns(f"{root}/object", indexes=[index],
+                    columns=rr.Points3D.columns(positions=obj), recording=rec)  # fmt: skip
+    rec.log(f"{root}/object", rr.Points3D.from_fields(radii=0.008, colors=(120, 160, 220, 255)),
+            static=True)  # fmt: skip
+    off = np.asarray(recording.contact_offsets, np.int64)
+    pos = [np.asarray(recording.contact_pos[off[f] : off[f + 1]], np.float32) for f in frames]
+    rr.send_columns(f"{root}/contacts", indexes=[index],
+                    columns=rr.Points3D.columns(positions=np.concatenate(pos).reshape(-1, 3))
+                    .partition([len(p) for p in pos]), recording=rec)  # fmt: skip
+    rec.log(f"{root}/contacts", rr.Points3D.from_fields(radii=0.003, colors=(255, 220, 0)),
+            static=True)  # fmt: skip
+    t, text, level = _events(recording, outcome, cause)
+    rr.send_columns(f"{root}/events", indexes=[rr.TimeColumn(SIM_TIME, duration=t)],
+                    columns=rr.TextLog.columns(text=text, level=level), recording=rec)  # fmt: skip
+
+
 def log_trial_per_frame(
     rec: rr.RecordingStream,
     hand,
@@ -216,6 +278,21 @@ def log_tuning(
     log_hand_static(rec, hand, f"{root}/hand", color=(180, 120, 220, 255))
     index = rr.TimeColumn(ITERATION, sequence=np.arange(len(path)))
     _send_link_poses(rec, hand, world[:, -1], f"{root}/hand", index)
-    rec.log(score_entity, rr.SeriesLines(names=f"{result.method} EM score"), static=True)
-    rr.send_columns(score_entity, indexes=[index], columns=rr.Scalars.columns(scalars=scores),
-                    recording=rec)  # fmt: skip
+    # the tuned grasp and the scores are static too: they show on whatever timeline is active
+    _log_posed_static(rec, hand, world[-1, -1], f"{root}/final", color=(180, 120, 220, 255))
+    rec.log(score_entity, rr.BarChart(scores, abscissa=np.arange(len(scores), dtype=np.float64),
+            color=(180, 120, 220, 255)), static=True)  # fmt: skip
+
+
+def _log_posed_static(rec, hand, waypoint: np.ndarray, root: str, color) -> None:
+    """The hand's link meshes posed at one waypoint, static (link frames as Transform3D)."""
+    from ddg.hands import fk
+
+    T = fk(hand, np.asarray(waypoint, np.float64)[None])[0]
+    q = _xyzw(T[:, :3, :3])
+    for li, name in enumerate(hand.links):
+        mesh = _links(hand)[name]
+        if len(mesh.faces):
+            rec.log(f"{root}/{name}", rr.Transform3D(translation=T[li, :3, 3],
+                    quaternion=rr.Quaternion(xyzw=q[li])), mesh3d(mesh, color=color),
+                    static=True)  # fmt: skip
