@@ -10,6 +10,7 @@ Run: ``.venv/bin/python examples/01_generate_scene.py``
 from __future__ import annotations
 
 import numpy as np
+import tyro
 
 from ddg.capture import capture_scene
 from ddg.objects import make_object
@@ -18,6 +19,12 @@ from ddg.sensing import estimate_features
 
 
 def main(object_id: str = "mug_001", seed: int = 0) -> None:
+    """Sample a scene, capture its views and print the kept views' clouds and curvature.
+
+    Args:
+        object_id: a library object (``ddg objects`` lists them).
+        seed: the scene's randomisation seed.
+    """
     obj = make_object(object_id)
     scene = sample_scene(obj, seed)
     print(
@@ -36,4 +43,4 @@ def main(object_id: str = "mug_001", seed: int = 0) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    tyro.cli(main)

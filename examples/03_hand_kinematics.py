@@ -1,17 +1,19 @@
-"""03 — hand kinematics: load a hand, check waypoints, batched FK, posed meshes, a render.
+"""03 — Hand kinematics: load a hand, check waypoints, batched FK, posed meshes, a render.
 
-Run ``python examples/03_hand_kinematics.py [--hand dlr2|shadow|PATH/spec.toml] [--out PNG]``.
 It prints the fingertip positions of the open and the closed hand and writes a picture of both
 (MuJoCo's offscreen renderer; set MUJOCO_GL=egl or osmesa on a headless machine).
+
+Run: ``.venv/bin/python examples/03_hand_kinematics.py [--hand dlr2|shadow|PATH/spec.toml]
+[--out PNG]``
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 from pathlib import Path
 
 import numpy as np
+import tyro
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -47,8 +49,14 @@ def render_open_closed(hand: Hand, out: Path, size: int = 360) -> None:
     Image.fromarray(np.concatenate(rows, axis=0)).save(out)
 
 
-def main(hand_name: str = "dlr2", out: Path | None = Path("docs/hand_open_closed.png")) -> None:
-    """Print FK figures for ``hand_name`` and render it open and closed to ``out``."""
+def main(hand: str = "dlr2", out: Path | None = Path("docs/hand_open_closed.png")) -> None:
+    """Print FK figures for a hand and render it open and closed.
+
+    Args:
+        hand: a built-in hand name or the path to a hand spec .toml.
+        out: the PNG to write (None: render nothing).
+    """
+    hand_name = hand
     hand = load_hand(hand_name)
     print(hand, "waypoint_dim =", hand.waypoint_dim)
     print("wrist frame: palm normal", hand.palm_normal, "fingers", hand.finger_direction,
@@ -70,8 +78,4 @@ def main(hand_name: str = "dlr2", out: Path | None = Path("docs/hand_open_closed
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--hand", default="dlr2", help="built-in name or path to a spec.toml")
-    parser.add_argument("--out", type=Path, default=Path("docs/hand_open_closed.png"))
-    args = parser.parse_args()
-    main(args.hand, args.out)
+    tyro.cli(main)

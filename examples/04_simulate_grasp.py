@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import tyro
 
 from ddg.hands import load_hand
 from ddg.objects import make_object
@@ -20,6 +21,12 @@ from ddg.sim import power_grasp_for_cylinder, simulate
 
 
 def main(object_id: str = "can_000", seed: int = 3) -> None:
+    """Run the scripted power grasp on a can, then on the same can made slippery.
+
+    Args:
+        object_id: a library can (the scripted grasp wraps a cylinder).
+        seed: the scene's randomisation seed.
+    """
     obj = make_object(object_id)
     scene = sample_scene(obj, seed)
     ext = obj.mesh.extents * scene.scale
@@ -34,4 +41,4 @@ def main(object_id: str = "can_000", seed: int = 3) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    tyro.cli(main)
