@@ -295,3 +295,56 @@ def test_em_checkpoint_ranks_by_descending_success_probability(tmp_path):
     assert s.ranker == "EM em1" and s.n_candidates == 8
     scores = _bar_scores(tmp_path / "em.rrd", "/ranking/em")
     assert len(scores) == 8 and np.all(np.diff(scores) <= 0)
+
+
+def test_scene_recordings_read_at_once_match_the_per_grasp_reads(store):
+    ds, kw = store
+    got = ds.scene_recordings(kw["scene"].scene_id)
+    assert len(got) == len(kw["grasps"])
+    for gid, rec in got.items():
+        one = ds.grasp_arrays(gid)["recording"]
+        assert (rec is None) == (one is None)
+        if rec is not None:
+            for f in ("time", "joints", "object_pose", "contact_pos", "contact_offsets"):
+                assert np.array_equal(getattr(rec, f), getattr(one, f)), f
+    with pytest.raises(DatasetError, match="no grasps of scene 'nope-0'"):
+        ds.scene_recordings("nope-0")
+
+
+def test_record_flags_add_gm1_densities_and_tuning_runs(tmp_path):
+    """--densities and --tune of `ddg record` (issue #18), on a bundled demo scene."""
+    from ddg.data import Dataset
+    from ddg_viz._defaults import DEMO_DATA
+
+    if not (DEMO_DATA / "meta" / "info.json").is_file():
+        pytest.skip(f"no bundled demo store at {DEMO_DATA}")
+    out = tmp_path / "flags.rrd"
+    with Dataset.open(DEMO_DATA) as ds:
+        s = record_scene(out, ds, "can_017-0", grasps="top:3", trials=False, densities=True,
+                         tune=("GA1",))  # fmt: skip
+    paths, rows = _rows(out)
+    assert s.n_tunings == 1
+    assert [p for p in paths if p.startswith("/world/densities/")]
+    assert rows[("/world/tune/ga1/hand/palm", "iteration")] >= 2
+    assert "/world/tune/ga1/final/palm" in paths
+    with Dataset.open(DEMO_DATA) as ds, pytest.raises(ConfigError, match="--tune XX1"):
+        record_scene(tmp_path / "bad.rrd", ds, "can_017-0", grasps="top:3", trials=False,
+                     tune=("XX1",))  # fmt: skip
+    assert not (tmp_path / "bad.rrd").exists()
+
+
+def test_a_failure_half_way_leaves_the_earlier_file_as_it_was(store, tmp_path, monkeypatch):
+    import ddg.record._store as store_mod
+
+    ds, kw = store
+    out = tmp_path / "scene.rrd"
+    out.write_bytes(b"an earlier recording")
+
+    def boom(*a, **k):
+        raise DatasetError("array group is unreadable")
+
+    monkeypatch.setattr(store_mod, "log_candidates", boom)
+    with pytest.raises(DatasetError, match="unreadable"):
+        record_scene(out, ds, kw["scene"].scene_id)
+    assert out.read_bytes() == b"an earlier recording"
+    assert [p.name for p in tmp_path.iterdir()] == ["scene.rrd"]

@@ -31,6 +31,12 @@ class Record:
     full: int = 10
     """Ranks drawn in full: hand meshes and every trial frame. The others are skeletons and
     their trials' key frames (phase changes, the end), which keeps files small; -1: all."""
+    densities: bool = False
+    """Also run GM1 on the shown view and log its query densities (world/densities/<type>)."""
+    tune: tuple[str, ...] = ()
+    """GA/SA methods to tune the EM's top candidate with, e.g. --tune GA1 SA1 (on iteration)."""
+    tune_em: Path | None = None
+    """EM checkpoint the tuners climb (default: --em, else the shipped evaluator)."""
     json: bool = False
     """Print JSON instead of a summary line."""
 
@@ -43,6 +49,7 @@ class Record:
             s = record_scene(
                 self.out, ds, self.scene, grasps=self.grasps, view_id=self.view, em=self.em,
                 layout=self.layout, trials=self.trials, full=None if self.full < 0 else self.full,
+                densities=self.densities, tune=self.tune, tune_em=self.tune_em,
             )  # fmt: skip
         if self.json:
             emit_json({k: str(v) if isinstance(v, Path) else v
@@ -50,5 +57,5 @@ class Record:
             return 0
         print(f"wrote {s.path} ({s.bytes / 1e6:.1f} MB): scene {s.scene_id}, {s.n_candidates} "
               f"candidates ranked by {s.ranker}, {s.n_trials} trials, {s.n_views} views, "
-              f"blueprint {s.blueprint}")  # fmt: skip
+              f"{s.n_tunings} tuning runs, blueprint {s.blueprint}")  # fmt: skip
         return 0

@@ -139,6 +139,37 @@ class ShardArrays:
         arr = self._array(name)
         return None if arr is None else np.asarray(arr[start:stop])
 
+    def recordings(
+        self, spans: list[tuple[int, int, int, int]]
+    ) -> list[TrialRecording | None]:
+        """The recordings of many grasps (one span each, as :meth:`recording`), reading each
+        array once over the rows they cover (a scene's trials sit next to each other), not
+        once per grasp: ``ddg record`` of a 100-trial scene read 1,300 slices before."""
+        spans = [tuple(int(v) for v in sp) for sp in spans]
+        live = [sp for sp in spans if sp[1] > 0]
+        if not live:
+            return [None] * len(spans)
+        f_lo, f_hi = min(sp[0] for sp in live), max(sp[0] + sp[1] for sp in live)
+        c_lo, c_hi = min(sp[2] for sp in live), max(sp[2] + sp[3] for sp in live)
+        frames = {f: self.rows(f"rec_{f}", f_lo, f_hi) for f in _FRAME_FIELDS}
+        contacts = {f: self.rows(f"rec_{f}", c_lo, c_hi) for f in _CONTACT_FIELDS}
+        counts = self.rows("rec_contact_count", f_lo, f_hi)
+        if any(v is None for v in (*frames.values(), *contacts.values(), counts)):
+            raise DatasetError(f"array group {self.path} lacks recording arrays")
+        out: list[TrialRecording | None] = []
+        for f0, nf, c0, nc in spans:
+            if nf == 0:
+                out.append(None)
+                continue
+            a, b = f0 - f_lo, f0 - f_lo + nf
+            arrays = {f: v[a:b] for f, v in frames.items()}
+            arrays.update({f: v[c0 - c_lo : c0 - c_lo + nc] for f, v in contacts.items()})
+            arrays["contact_offsets"] = np.concatenate([[0], np.cumsum(counts[a:b])]).astype(
+                np.int32
+            )
+            out.append(TrialRecording.from_arrays(arrays))
+        return out
+
     def recording(self, spans: tuple[int, int, int, int]) -> TrialRecording | None:
         """The recording of one grasp from its (frame start, frames, contact start, contacts)."""
         f0, nf, c0, nc = (int(v) for v in spans)

@@ -31,7 +31,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ddg.data import _layout as lay
-from ddg.data._arrays import ShardArrays
+from ddg.data._arrays import ShardArrays, TrialRecording
 from ddg.data._compact import compact as _compact
 from ddg.data._index import IndexQuery
 from ddg.data._schema import GRASP_BITS
@@ -213,6 +213,26 @@ class Dataset:
                 row["rec_contacts"],
             )
         )
+        return out
+
+    def scene_recordings(self, scene_id: str) -> dict[int, TrialRecording | None]:
+        """grasp_id → the stored trial recording (None: not recorded) of every grasp of a
+        scene, in one index query and one read per array (:meth:`grasp_arrays` per grasp
+        costs two queries and 13 reads each)."""
+        t = self.query.select("grasps", raw_where="scene_id = $1", params=[scene_id],
+                              columns=["grasp_id", "array_shard", "rec_frame_start",
+                                       "rec_frames", "rec_contact_start", "rec_contacts"],
+                              order_by="grasp_id")  # fmt: skip
+        if t.num_rows == 0:
+            raise DatasetError(f"no grasps of scene {scene_id!r} in {self.root}")
+        rows = t.to_pylist()
+        out: dict[int, TrialRecording | None] = {}
+        for shard in dict.fromkeys(r["array_shard"] for r in rows):
+            mine = [r for r in rows if r["array_shard"] == shard]
+            spans = [(r["rec_frame_start"] or 0, r["rec_frames"] or 0, r["rec_contact_start"] or 0,
+                      r["rec_contacts"] or 0) for r in mine]  # fmt: skip
+            recs = self._arrays(shard).recordings(spans)
+            out.update({int(r["grasp_id"]): rec for r, rec in zip(mine, recs, strict=True)})
         return out
 
     def scene_arrays(self, scene_id: str) -> dict:

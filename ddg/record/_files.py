@@ -8,13 +8,14 @@ server's recording folder. :func:`unused_path` picks ``name.rrd``, else ``name-2
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 from pathlib import Path
 
 from ddg.errors import ConfigError
 
-__all__ = ["rrd_file_name", "unused_path"]
+__all__ = ["rrd_file_name", "unused_path", "writing_rrd"]
 
 _BAD = re.compile(r"[\x00-\x1f/\\:*?\"<>|]")
 _MAX_TRIES = 10_000
@@ -56,3 +57,21 @@ def unused_path(folder: str | os.PathLike, name: str) -> Path:
         except FileExistsError:
             continue
     raise ConfigError(f"{folder} already holds {_MAX_TRIES} recordings named {stem}-N.rrd")
+
+
+@contextlib.contextmanager
+def writing_rrd(rec, out: Path):
+    """Save ``rec`` to a hidden partial file beside ``out`` while the block logs, then move it
+    onto ``out`` in one step: an error half-way (a bad --tune method, a missing array) leaves
+    ``out`` as it was, never a truncated recording."""
+    tmp = out.with_name(f".{out.name}.partial")
+    rec.save(tmp)
+    try:
+        yield
+        rec.flush()
+    except BaseException:
+        rec.disconnect()
+        tmp.unlink(missing_ok=True)
+        raise
+    rec.disconnect()
+    os.replace(tmp, out)

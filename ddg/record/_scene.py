@@ -156,7 +156,7 @@ def _depth_png(z16: np.ndarray) -> bytes:
     from PIL import Image
 
     buf = io.BytesIO()
-    Image.fromarray(z16).save(buf, format="PNG")
+    Image.fromarray(z16).save(buf, format="PNG", compress_level=1)  # 4x faster than 6, 7 % larger
     return buf.getvalue()
 
 

@@ -23,6 +23,7 @@ import rerun as rr
 
 from ddg.errors import ConfigError
 from ddg.record._blueprint import LayoutContext, build_blueprint, load_layout
+from ddg.record._files import writing_rrd
 from ddg.record._ranking import log_ranking
 from ddg.record._scene import log_candidates, log_scene, scene_framing
 from ddg.record._store import APPLICATION_ID, RecordSummary
@@ -130,23 +131,21 @@ def record_arrays(
 
     out.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or f"ddg-{scene_id}")
-    rec.save(out)
-    rec.send_blueprint(build_blueprint(lay, ctx), make_active=True, make_default=True)
-    rec.send_recording_name(f"{scene_id} ({ranker})")
-    log_scene(rec, object_mesh=object_mesh, T_world_object=T_world_object, views=views,
-              depth=depth, clouds=clouds, crop=crop)  # fmt: skip
-    log_candidates(rec, hand, w, s, extra=values)
-    full = s if ranking_scores is None else np.asarray(ranking_scores, np.float64).ravel()
-    outcomes = ranking_outcomes
-    if outcomes is None and ranking_scores is None and "outcome" in values:
-        outcomes = list(values["outcome"])
-    log_ranking(rec, full, name=entity_name(ranker), outcomes=outcomes)
-    for t in tunings:
-        log_tuning(rec, hand, t.result, t.T_world_cam)
-    for t in trials:
-        log_trial(rec, hand, t.recording, f"world/trials/{t.name}", object_mesh=object_mesh,
-                  outcome=t.outcome, cause=t.cause)  # fmt: skip
-    rec.flush()
-    rec.disconnect()
+    with writing_rrd(rec, out):
+        rec.send_blueprint(build_blueprint(lay, ctx), make_active=True, make_default=True)
+        rec.send_recording_name(f"{scene_id} ({ranker})")
+        log_scene(rec, object_mesh=object_mesh, T_world_object=T_world_object, views=views,
+                  depth=depth, clouds=clouds, crop=crop)  # fmt: skip
+        log_candidates(rec, hand, w, s, extra=values)
+        full = s if ranking_scores is None else np.asarray(ranking_scores, np.float64).ravel()
+        outcomes = ranking_outcomes
+        if outcomes is None and ranking_scores is None and "outcome" in values:
+            outcomes = list(values["outcome"])
+        log_ranking(rec, full, name=entity_name(ranker), outcomes=outcomes)
+        for t in tunings:
+            log_tuning(rec, hand, t.result, t.T_world_cam)
+        for t in trials:
+            log_trial(rec, hand, t.recording, f"world/trials/{t.name}", object_mesh=object_mesh,
+                      outcome=t.outcome, cause=t.cause)  # fmt: skip
     return RecordSummary(out, scene_id, ranker, len(s), len(trials), len(views), lay["name"],
                          out.stat().st_size, n_tunings=len(tunings))  # fmt: skip

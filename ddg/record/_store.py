@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,8 @@ import rerun as rr
 from ddg.data import sql_literal
 from ddg.errors import ConfigError, DatasetError, DdgError, known
 from ddg.record._blueprint import LayoutContext, build_blueprint, load_layout
+from ddg.record._extras import check_tune_methods, log_gm1_densities, log_top_tunings
+from ddg.record._files import writing_rrd
 from ddg.record._ranking import log_ranking
 from ddg.record._scene import FULL_MESHES, log_candidates, log_scene, scene_framing
 from ddg.record._style import rank_name, view_name
@@ -145,6 +148,9 @@ def record_scene(
     layout: str | os.PathLike | dict | None = None,
     trials: bool = True,
     full: int | None = FULL_MESHES,
+    densities: bool = False,
+    tune: Sequence[str] = (),
+    tune_em: str | os.PathLike | None = None,
     recording_id: str | None = None,
 ) -> RecordSummary:
     """Write ``out`` (.rrd): scene, ranked candidates, ranking, trials, and the blueprint.
@@ -160,6 +166,10 @@ def record_scene(
         full: ranks below this are drawn in full (hand meshes, every trial frame:
             :func:`log_trial`); the rest as skeletons and key frames
             (:func:`log_trial_keyframes`). None: every rank in full.
+        densities: also run GM1 on the seed view and log its query densities.
+        tune: GA/SA methods ("GA1", "SA1", ...) to tune the EM's top candidate with on the
+            seed view, each logged on ``iteration``; ``tune_em`` is the EM they climb
+            (default ``em``, else the shipped evaluator).
     """
     from ddg.hands import load_hand
 
@@ -167,6 +177,7 @@ def record_scene(
     if out.suffix != ".rrd":
         raise ConfigError(f"output {out} must end in .rrd")
     sel = grasps if isinstance(grasps, GraspSelection) else GraspSelection.parse(grasps)
+    check_tune_methods(tune)
     lay = layout if isinstance(layout, dict) else load_layout(layout)
     if not ds.has_scene(scene_id):
         ids = _scene_ids(ds)
@@ -207,38 +218,54 @@ def record_scene(
 
     out.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or f"ddg-{scene_id}")
-    rec.save(out)
-    rec.send_blueprint(blueprint, make_active=True, make_default=True)
-    rec.send_recording_name(f"{scene_id} ({ranker})")
-    log_scene(rec, object_mesh=obj_mesh, T_world_object=T_world_object, views=views,
-              depth=arrays["depth"], clouds=arrays["clouds"],
-              crop=crop)  # fmt: skip
-    kept = [rows[k] for k in order]
-    extra = {c: [r[c] for r in kept] for c in ("grasp_id", "grasp_type_name", "gm_rank",
-                                               "likelihood", "outcome", "view_id")}  # fmt: skip
-    log_candidates(rec, hand, np.asarray(arrays["traj_world"])[local[order]], scores[order],
-                   extra=extra, full=full)  # fmt: skip
-    log_ranking(rec, scores[order], name="em" if em is not None else "gm",
-                outcomes=[r["outcome"] for r in kept])  # fmt: skip
-    n_trials = 0
-    for r, row in enumerate(kept):
-        if not trials or not row["rec_frames"]:
-            continue
-        recording = ds.grasp_arrays(row["grasp_id"])["recording"]
-        if recording is None:
-            continue
-        path = f"world/trials/{rank_name(r, n)}"
-        if full is None or r < full:
-            log_trial(rec, hand, recording, path, object_mesh=obj_mesh, outcome=row["outcome"],
-                      cause=row["cause"])  # fmt: skip
-        else:
-            log_trial_keyframes(rec, hand, recording, path, outcome=row["outcome"],
-                                cause=row["cause"])  # fmt: skip
-        n_trials += 1
-    rec.flush()
-    rec.disconnect()
+    with writing_rrd(rec, out):
+        rec.send_blueprint(blueprint, make_active=True, make_default=True)
+        rec.send_recording_name(f"{scene_id} ({ranker})")
+        log_scene(rec, object_mesh=obj_mesh, T_world_object=T_world_object, views=views,
+                  depth=arrays["depth"], clouds=arrays["clouds"],
+                  crop=crop)  # fmt: skip
+        kept = [rows[k] for k in order]
+        extra = {c: [r[c] for r in kept] for c in ("grasp_id", "grasp_type_name", "gm_rank",
+                                                   "likelihood", "outcome", "view_id")}  # fmt: skip
+        log_candidates(rec, hand, np.asarray(arrays["traj_world"])[local[order]], scores[order],
+                       extra=extra, full=full)  # fmt: skip
+        log_ranking(rec, scores[order], name="em" if em is not None else "gm",
+                    outcomes=[r["outcome"] for r in kept])  # fmt: skip
+        k_seed = vids.index(view_id) if view_id in vids else None
+        if densities:
+            if k_seed is None or arrays["clouds"] is None:
+                raise DatasetError(
+                    f"scene {scene_id!r} has no stored cloud to propose densities from"
+                )
+            log_gm1_densities(rec, hand.name, arrays["clouds"][k_seed], views[k_seed])
+        tunings = []
+        if tune:
+            if k_seed is None:
+                raise DatasetError(f"scene {scene_id!r} has no kept view to tune on")
+            from ddg.em import shipped_checkpoint
+
+            sel_w = np.asarray(arrays["traj_world"])[local[order]]
+            types = np.array([r["grasp_type"] for r in kept], np.int64)
+            ckpt = tune_em or em or shipped_checkpoint()
+            tunings = log_top_tunings(rec, hand, arrays, k_seed, sel_w, types, tune, ckpt)
+        n_trials = 0
+        recordings = ds.scene_recordings(scene_id) if trials else {}
+        for r, row in enumerate(kept):
+            if not trials or not row["rec_frames"]:
+                continue
+            recording = recordings.get(row["grasp_id"])
+            if recording is None:
+                continue
+            path = f"world/trials/{rank_name(r, n)}"
+            if full is None or r < full:
+                log_trial(rec, hand, recording, path, object_mesh=obj_mesh, outcome=row["outcome"],
+                          cause=row["cause"])  # fmt: skip
+            else:
+                log_trial_keyframes(rec, hand, recording, path, outcome=row["outcome"],
+                                    cause=row["cause"])  # fmt: skip
+            n_trials += 1
     return RecordSummary(out, scene_id, ranker, n, n_trials, len(views), lay["name"],
-                         out.stat().st_size)  # fmt: skip
+                         out.stat().st_size, n_tunings=len(tunings))  # fmt: skip
 
 
 def _object_mesh(row: dict):

@@ -1,0 +1,98 @@
+"""Optional layers of ``ddg record`` computed at record time: GM1's query densities for the seed
+view, and GA/SA tuning of the top candidate against an EM (issue #18: both were reachable only
+from library calls).
+
+Both work on the seed view (the blueprint's ``{view}``): GM1 proposes from its stored cloud as
+``ddg propose`` does, and the tuners start from the EM's top-ranked of the scene's candidates
+expressed in that camera's frame, as the paper's V12-V17 do (``ddg.opt.tune_top``).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+from ddg.errors import ConfigError, DatasetError
+
+__all__ = ["check_tune_methods", "log_gm1_densities", "log_top_tunings"]
+
+
+def log_gm1_densities(rec: rr.RecordingStream, hand_name: str, cloud, view, seed: int = 0
+                      ) -> list[str]:  # fmt: skip
+    """Run GM1 on the seed view's cloud and log its query densities for every grasp type at
+    ``world/densities/<grasp type>/<link>``; returns the grasp types logged."""
+    from ddg.gm import GRASP_TYPES
+    from ddg.gm._pretrained import default_gm1
+    from ddg.record._scene import log_densities
+
+    if cloud is None or not len(cloud):
+        raise DatasetError(f"view {view.view_id} has no stored cloud to propose from")
+    props = default_gm1(hand_name).propose(np.asarray(cloud, np.float64), view.position, seed,
+                                           per_type=1)  # fmt: skip
+    names = []
+    for t in sorted(set(int(k) for k in props.model_types)):
+        samples = props.query_samples(t)
+        if samples:
+            log_densities(rec, samples, root=f"world/densities/{GRASP_TYPES[t]}")
+            names.append(GRASP_TYPES[t])
+    return names
+
+
+def check_tune_methods(methods: Sequence[str]) -> list[str]:
+    """The methods lower-cased ("ga1"), or one ConfigError naming those that are not GA1-GA3 or
+    SA1-SA3 (checked before a recording is started)."""
+    from ddg.opt import METHODS
+
+    if bad := [m for m in methods if str(m).lower() not in METHODS]:
+        raise ConfigError(f"--tune {', '.join(bad)}: unknown method; known: "
+                          f"{', '.join(m.upper() for m in METHODS)}")  # fmt: skip
+    return [str(m).lower() for m in methods]
+
+
+def log_top_tunings(
+    rec: rr.RecordingStream,
+    hand,
+    arrays: dict,
+    k: int,
+    traj_world: np.ndarray,
+    grasp_types: np.ndarray,
+    methods: Sequence[str],
+    checkpoint: str | os.PathLike,
+) -> list:
+    """Tune the EM's top-ranked candidate with each of ``methods`` (GA1..GA3, SA1..SA3) on view
+    row ``k`` of ``arrays`` (``Dataset.scene_arrays``) and log each run (``log_tuning``).
+
+    Args:
+        traj_world: (M, W, 7+D) the candidates, world frame; grasp_types (M,).
+        checkpoint: the EM checkpoint whose score the tuners climb.
+
+    Returns the :class:`ddg.opt.TuneResult` of each method.
+    """
+    from ddg.data import to_frame
+    from ddg.em import load_checkpoint, make_ranker
+    from ddg.em._store_source import store_view_input
+    from ddg.opt import tune_top
+    from ddg.record._trial import log_tuning
+
+    wanted = check_tune_methods(methods)
+    model, config, _ = load_checkpoint(Path(checkpoint), hand=hand.name)
+    ranker = make_ranker(model, config)
+    view = arrays["views"][k]
+    if arrays["em"] is not None and ranker.view_input == "image":
+        view_input = np.asarray(arrays["em"][k], np.float32)
+    else:
+        view_input = store_view_input(ranker, arrays, k)
+    w = np.asarray(traj_world, np.float64)
+    T_cam_world = np.broadcast_to(np.linalg.inv(view.T_world_cam), (len(w), 4, 4))
+    cam = to_frame(w, T_cam_world)
+    results = []
+    for m in wanted:
+        res = tune_top(m, ranker, view_input, cam, np.asarray(grasp_types), hand,
+                       T_world_cam=view.T_world_cam)  # fmt: skip
+        log_tuning(rec, hand, res, view.T_world_cam)
+        results.append(res)
+    return results
