@@ -32,6 +32,8 @@ from ddg.record import (  # noqa: E402
     log_trial_per_frame,
     log_tuning,
     record_scene,
+    views_showing,
+    without_views,
 )
 
 _RERUN = shutil.which("rerun", path=str(Path(sys.executable).parent)) or shutil.which("rerun")
@@ -170,7 +172,10 @@ def test_blueprint_is_stored_in_the_file_and_made_active(recorded):
     layout = load_layout()
     views = [c for c in chunks if any("ViewBlueprint:class_identifier" in n
                                       for n in c.to_record_batch().schema.names)]  # fmt: skip
-    assert len(views) == len(layout["view"]) and summary.blueprint == "rerun_scene"
+    # a recording without a tuning run leaves out the two tuning views, which would be empty
+    tuning = views_showing(layout, "tune", "world/tune")
+    assert sorted(tuning) == ["tune", "tune_score"]
+    assert len(views) == len(layout["view"]) - 2 and summary.blueprint == "rerun_scene"
     if _RERUN is not None:
         printed = _rerun("rrd", "print", str(out)).stdout
         assert "BlueprintActivationCommand" in printed and "make_active: true" in printed
@@ -348,3 +353,14 @@ def test_a_failure_half_way_leaves_the_earlier_file_as_it_was(store, tmp_path, m
         record_scene(out, ds, kw["scene"].scene_id)
     assert out.read_bytes() == b"an earlier recording"
     assert [p.name for p in tmp_path.iterdir()] == ["scene.rrd"]
+
+
+def test_without_views_drops_emptied_groups_and_their_shares():
+    layout = load_layout()
+    out = without_views(layout, ["ranking", "tune_score"])
+    assert "plots" not in out["group"] and "ranking" not in out["view"]
+    side = out["group"]["side"]
+    assert side["items"] == ["depth", "events"] and side["shares"] == [2, 1]
+    assert "plots" in layout["group"]  # the loaded layout is left as it was
+    with pytest.raises(ConfigError, match="no view is left"):
+        without_views(layout, list(layout["view"]))

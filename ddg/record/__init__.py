@@ -21,7 +21,15 @@ scene to an .rrd whose blueprint (built from ``layouts/rerun_scene.toml``) is st
 and shown trial), under a name from :func:`unused_path` (bare ``.rrd`` names, never overwritten).
 """
 
-from ddg.record._blueprint import DEFAULT_LAYOUT, LayoutContext, build_blueprint, load_layout
+from ddg.record._blueprint import (
+    DEFAULT_LAYOUT,
+    LayoutContext,
+    build_blueprint,
+    drop_empty_views,
+    load_layout,
+    views_showing,
+    without_views,
+)
 from ddg.record._files import rrd_file_name, unused_path
 from ddg.record._ranking import log_ranking
 from ddg.record._scene import (
@@ -61,6 +69,7 @@ __all__ = [
     "ShownTuning",
     "build_blueprint",
     "crop_pinhole",
+    "drop_empty_views",
     "entity_name",
     "key_frames",
     "load_layout",
@@ -80,4 +89,6 @@ __all__ = [
     "rrd_file_name",
     "unused_path",
     "view_name",
+    "views_showing",
+    "without_views",
 ]

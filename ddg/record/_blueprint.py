@@ -4,11 +4,13 @@ A layout is a tree: ``root`` names a ``[group.NAME]`` (``kind`` horizontal | ver
 tabs, ``items``, optional ``shares``); each item names another group or a ``[view.NAME]``
 (``type`` 3d | 2d | timeseries | textlog | barchart, ``title``, ``origin``, optional
 ``contents``, a list of rerun query expressions; optional ``hidden``, entity paths in the view
-but drawn off at first, which the user can switch on in the blueprint panel). Origins and
+but drawn off at first, which the user can switch on in the blueprint panel; optional ``track``,
+an entity a 3-D view's eye follows, such as a trial's object as it is lifted). Origins and
 contents may use the placeholders
 ``{trial}``, ``{view}`` and ``{cloud}``, filled from :class:`LayoutContext`. ``timeline``
-(default ``sim_time``) is the timeline the viewer opens on; every 3-D view starts with the eye
-of the context (on the object) when it has one.
+(default ``sim_time``) is the timeline the viewer opens on; ``collapse_panels = true`` opens
+with the side and time panels folded (the views fill the window); every 3-D view starts with
+the eye of the context (on the object) when it has one.
 """
 
 from __future__ import annotations
@@ -25,7 +27,10 @@ __all__ = [
     "DEFAULT_LAYOUT",
     "LayoutContext",
     "build_blueprint",
+    "drop_empty_views",
     "load_layout",
+    "views_showing",
+    "without_views",
 ]
 
 #: The layout ``ddg record`` uses unless told otherwise.
@@ -44,11 +49,11 @@ _VIEWS = {
     "textlog": rrb.TextLogView,
     "barchart": rrb.BarChartView,
 }
-_TOP_KEYS = {"name", "description", "root", "timeline", "group", "view"}
+_TOP_KEYS = {"name", "description", "root", "timeline", "collapse_panels", "group", "view"}
 #: The timeline a recording opens on unless its layout names another.
 DEFAULT_TIMELINE = "sim_time"
 _GROUP_KEYS = {"kind", "items", "shares"}
-_VIEW_KEYS = {"type", "title", "origin", "contents", "hidden"}
+_VIEW_KEYS = {"type", "title", "origin", "contents", "hidden", "track"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,8 +109,11 @@ def load_layout(path: str | Path | None = None) -> dict:
     timeline = raw.get("timeline", DEFAULT_TIMELINE)
     if not isinstance(timeline, str) or not timeline:
         raise ConfigError(f"{path}: timeline must be a timeline name; got {timeline!r}")
+    collapse = raw.get("collapse_panels", False)
+    if not isinstance(collapse, bool):
+        raise ConfigError(f"{path}: collapse_panels must be true or false; got {collapse!r}")
     return {"name": raw.get("name", path.stem), "root": root, "timeline": timeline,
-            "group": groups, "view": views}  # fmt: skip
+            "collapse_panels": collapse, "group": groups, "view": views}  # fmt: skip
 
 
 def _check_keys(table: dict, valid: set[str], where: str, path: Path) -> None:
@@ -138,9 +146,11 @@ def _build(name: str, layout: dict, ctx: LayoutContext):
             hide = rrb.EntityBehavior(visible=False)
             kwargs["overrides"] = {_fill(h, ctx): hide for h in v["hidden"]}
         if v["type"] == "3d" and ctx.eye is not None and ctx.look is not None:
+            track = _fill(v["track"], ctx) if "track" in v else None
             kwargs["eye_controls"] = rrb.archetypes.EyeControls3D(
-                position=ctx.eye, look_target=ctx.look, eye_up=(0.0, 0.0, 1.0)
-            )
+                position=ctx.eye, look_target=ctx.look, eye_up=(0.0, 0.0, 1.0),
+                tracking_entity=track,
+            )  # fmt: skip
         return _VIEWS[v["type"]](**kwargs)
     g = layout["group"][name]
     children = [_build(item, layout, ctx) for item in g["items"]]
@@ -148,6 +158,60 @@ def _build(name: str, layout: dict, ctx: LayoutContext):
     if "shares" in g and g["kind"] in ("horizontal", "vertical"):
         kwargs["column_shares" if g["kind"] == "horizontal" else "row_shares"] = g["shares"]
     return _GROUPS[g["kind"]](*children, **kwargs)
+
+
+def views_showing(layout: dict, *prefixes: str) -> list[str]:
+    """The views whose origin or included contents (placeholders unfilled) start with one of
+    ``prefixes``, e.g. ``views_showing(layout, "tune", "world/tune")`` for the tuning views."""
+
+    def shows(text: str) -> bool:
+        t = text.removeprefix("+").strip().lstrip("/")
+        return any(t.startswith(p) for p in prefixes)
+
+    return [
+        name
+        for name, v in layout["view"].items()
+        if shows(v.get("origin", "/"))
+        or any(shows(c) for c in v.get("contents", ()) if not c.strip().startswith("-"))
+    ]
+
+
+def without_views(layout: dict, names) -> dict:
+    """A copy of a loaded layout without the views ``names`` (e.g. the tuning views of a
+    recording that holds no tuning run, which would open empty); a group left without items
+    goes too, and shares follow their items."""
+    import copy
+
+    gone = set(names)
+    out = copy.deepcopy(layout)
+    for name in list(gone):
+        out["view"].pop(name, None)
+    changed = True
+    while changed:
+        changed = False
+        for gname, g in list(out["group"].items()):
+            keep = [k for k, item in enumerate(g["items"]) if item not in gone]
+            if len(keep) == len(g["items"]):
+                continue
+            changed = True
+            if "shares" in g:
+                g["shares"] = [g["shares"][k] for k in keep]
+            g["items"] = [g["items"][k] for k in keep]
+            if not g["items"]:
+                if gname == out["root"]:
+                    raise ConfigError(f"layout {out['name']!r}: no view is left to show")
+                del out["group"][gname]
+                gone.add(gname)
+    return out
+
+
+def drop_empty_views(layout: dict, *, tuning: bool, trials: bool) -> dict:
+    """The layout without the views that would open empty: the tuning views when the
+    recording holds no tuning run, the trial views when it holds no trial."""
+    gone = [] if tuning else views_showing(layout, "tune", "world/tune")
+    if not trials:
+        gone += views_showing(layout, "{trial}", "world/trials")
+    return without_views(layout, gone) if gone else layout
 
 
 def build_blueprint(
@@ -158,4 +222,4 @@ def build_blueprint(
         layout = load_layout(layout)
     root = _build(layout["root"], layout, context or LayoutContext())
     timeline = rrb.TimePanel(timeline=layout.get("timeline", DEFAULT_TIMELINE))
-    return rrb.Blueprint(root, timeline, collapse_panels=False)
+    return rrb.Blueprint(root, timeline, collapse_panels=bool(layout.get("collapse_panels")))

@@ -22,7 +22,7 @@ import numpy as np
 import rerun as rr
 
 from ddg.errors import ConfigError
-from ddg.record._blueprint import LayoutContext, build_blueprint, load_layout
+from ddg.record._blueprint import LayoutContext, build_blueprint, drop_empty_views, load_layout
 from ddg.record._files import writing_rrd
 from ddg.record._ranking import log_ranking
 from ddg.record._scene import log_candidates, log_scene, scene_framing
@@ -118,6 +118,7 @@ def record_arrays(
     lay = copy.deepcopy(layout) if isinstance(layout, dict) else load_layout(layout)
     if trials and "trial" in lay["view"]:
         lay["view"]["trial"]["title"] = f"Trial: {trials[0].title}"
+    lay = drop_empty_views(lay, tuning=bool(tunings), trials=bool(trials))
     eye, look, crop = scene_framing(object_mesh, T_world_object, views, clouds, view_id)
     ctx = LayoutContext(
         trial=f"world/trials/{trials[0].name}" if trials else LayoutContext.trial,

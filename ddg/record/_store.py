@@ -16,7 +16,7 @@ import rerun as rr
 
 from ddg.data import sql_literal
 from ddg.errors import ConfigError, DatasetError, DdgError, known
-from ddg.record._blueprint import LayoutContext, build_blueprint, load_layout
+from ddg.record._blueprint import LayoutContext, build_blueprint, drop_empty_views, load_layout
 from ddg.record._extras import check_tune_methods, log_gm1_densities, log_top_tunings
 from ddg.record._files import writing_rrd
 from ddg.record._ranking import log_ranking
@@ -214,7 +214,8 @@ def record_scene(
         eye=eye,
         look=look,
     )
-    blueprint = build_blueprint(lay, ctx)
+    has_trials = trials and any(rows[k]["rec_frames"] for k in order)
+    blueprint = build_blueprint(drop_empty_views(lay, tuning=bool(tune), trials=has_trials), ctx)
 
     out.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or f"ddg-{scene_id}")
