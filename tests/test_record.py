@@ -94,6 +94,14 @@ def _bar_scores(path: Path, prefix: str) -> np.ndarray:
     return total
 
 
+def _n_views(path: Path) -> int:
+    """Views in a recording's blueprint."""
+    return sum(
+        any("ViewBlueprint:class_identifier" in n for n in c.to_record_batch().schema.names)
+        for c in _chunks(path, blueprint=True)
+    )
+
+
 def _rerun(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([_RERUN, *args], capture_output=True, text=True, env=_ENV, timeout=60)
 
@@ -172,10 +180,11 @@ def test_blueprint_is_stored_in_the_file_and_made_active(recorded):
     layout = load_layout()
     views = [c for c in chunks if any("ViewBlueprint:class_identifier" in n
                                       for n in c.to_record_batch().schema.names)]  # fmt: skip
-    # a recording without a tuning run leaves out the two tuning views, which would be empty
+    # a recording without a tuning run leaves out the two tuning views, which would be empty,
+    # and one ranked by GM1 the GM1 view meant to stand beside an EM's ranking
     tuning = views_showing(layout, "tune", "world/tune")
     assert sorted(tuning) == ["tune", "tune_score"]
-    assert len(views) == len(layout["view"]) - 2 and summary.blueprint == "rerun_scene"
+    assert len(views) == len(layout["view"]) - 3 and summary.blueprint == "rerun_scene"
     if _RERUN is not None:
         printed = _rerun("rrd", "print", str(out)).stdout
         assert "BlueprintActivationCommand" in printed and "make_active: true" in printed
@@ -298,6 +307,9 @@ def test_em_checkpoint_ranks_by_descending_success_probability(tmp_path):
     with Dataset.open(tmp_path / "s") as ds:
         s = record_scene(tmp_path / "em.rrd", ds, kw["scene"].scene_id, em=ckpt, trials=False)
     assert s.ranker == "EM em1" and s.n_candidates == 8
+    gm = _bar_scores(tmp_path / "em.rrd", "/ranking/gm")  # GM1's ranking beside the EM's
+    assert len(gm) == 8 and np.all(np.diff(gm) <= 0)
+    assert _n_views(tmp_path / "em.rrd") == len(load_layout()["view"]) - 4  # no tuning, no trial
     scores = _bar_scores(tmp_path / "em.rrd", "/ranking/em")
     assert len(scores) == 8 and np.all(np.diff(scores) <= 0)
 
@@ -357,8 +369,9 @@ def test_a_failure_half_way_leaves_the_earlier_file_as_it_was(store, tmp_path, m
 
 def test_without_views_drops_emptied_groups_and_their_shares():
     layout = load_layout()
-    out = without_views(layout, ["ranking", "tune_score"])
-    assert "plots" not in out["group"] and "ranking" not in out["view"]
+    out = without_views(layout, ["ranking", "ranking_gm", "tune_score"])
+    assert "plots" not in out["group"] and "rankings" not in out["group"]
+    assert "ranking" not in out["view"]
     side = out["group"]["side"]
     assert side["items"] == ["depth", "events"] and side["shares"] == [2, 1]
     assert "plots" in layout["group"]  # the loaded layout is left as it was

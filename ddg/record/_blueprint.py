@@ -6,11 +6,11 @@ tabs, ``items``, optional ``shares``); each item names another group or a ``[vie
 ``contents``, a list of rerun query expressions; optional ``hidden``, entity paths in the view
 but drawn off at first, which the user can switch on in the blueprint panel; optional ``track``,
 an entity a 3-D view's eye follows, such as a trial's object as it is lifted). Origins and
-contents may use the placeholders
-``{trial}``, ``{view}`` and ``{cloud}``, filled from :class:`LayoutContext`. ``timeline``
-(default ``sim_time``) is the timeline the viewer opens on; ``collapse_panels = true`` opens
-with the side and time panels folded (the views fill the window); every 3-D view starts with
-the eye of the context (on the object) when it has one.
+contents may use the placeholders ``{trial}``, ``{view}``, ``{cloud}`` and ``{ranker}``,
+filled from :class:`LayoutContext`. ``timeline`` (default ``sim_time``) is the timeline the
+viewer opens on; ``collapse_panels = true`` opens with the side and time panels folded (the
+views fill the window); every 3-D view starts with the eye of the context (on the object) when
+it has one.
 """
 
 from __future__ import annotations
@@ -70,6 +70,8 @@ class LayoutContext:
     """Where the 3-D views' eye starts (world, m); None: rerun's own framing."""
     look: tuple[float, float, float] | None = None
     """The point the eye looks at (the object's centre)."""
+    ranker: str = "gm"
+    """``{ranker}``: the ranking's entity name under ``ranking/`` (``gm``, ``em``, ...)."""
 
 
 def load_layout(path: str | Path | None = None) -> dict:
@@ -205,12 +207,15 @@ def without_views(layout: dict, names) -> dict:
     return out
 
 
-def drop_empty_views(layout: dict, *, tuning: bool, trials: bool) -> dict:
-    """The layout without the views that would open empty: the tuning views when the
-    recording holds no tuning run, the trial views when it holds no trial."""
+def drop_empty_views(layout: dict, *, tuning: bool, trials: bool, gm_beside: bool = False) -> dict:
+    """The layout without the views that would open empty or repeat another: the tuning views
+    when the recording holds no tuning run, the trial views when it holds no trial, and GM1's
+    ranking view (origin ``ranking/gm``) unless an EM ranking is shown beside it."""
     gone = [] if tuning else views_showing(layout, "tune", "world/tune")
     if not trials:
         gone += views_showing(layout, "{trial}", "world/trials")
+    if not gm_beside:
+        gone += [n for n, v in layout["view"].items() if v.get("origin") == "ranking/gm"]
     return without_views(layout, gone) if gone else layout
 
 

@@ -126,6 +126,7 @@ def record_arrays(
         cloud=f"world/clouds/{view_name(view_id)}",
         eye=eye,
         look=look,
+        ranker=entity_name(ranker),
     )
     values = dict(extra or {})
     values.setdefault("scorer", [ranker] * len(s))

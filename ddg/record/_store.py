@@ -213,9 +213,11 @@ def record_scene(
         cloud=f"world/clouds/{view_name(view_id)}",
         eye=eye,
         look=look,
+        ranker="em" if em is not None else "gm",
     )
     has_trials = trials and any(rows[k]["rec_frames"] for k in order)
-    blueprint = build_blueprint(drop_empty_views(lay, tuning=bool(tune), trials=has_trials), ctx)
+    shown = drop_empty_views(lay, tuning=bool(tune), trials=has_trials, gm_beside=em is not None)
+    blueprint = build_blueprint(shown, ctx)
 
     out.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or f"ddg-{scene_id}")
@@ -232,6 +234,10 @@ def record_scene(
                        extra=extra, full=full)  # fmt: skip
         log_ranking(rec, scores[order], name="em" if em is not None else "gm",
                     outcomes=[r["outcome"] for r in kept])  # fmt: skip
+        if em is not None:  # GM1's ranking of the same grasps beside the EM's
+            by_gm = sorted(kept, key=lambda r: r["gm_rank"])
+            log_ranking(rec, np.array([r["likelihood"] for r in by_gm], np.float64), name="gm",
+                        outcomes=[r["outcome"] for r in by_gm])  # fmt: skip
         k_seed = vids.index(view_id) if view_id in vids else None
         if densities:
             if k_seed is None or arrays["clouds"] is None:
