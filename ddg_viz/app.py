@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from ddg.em import find_checkpoints
-from ddg.errors import ConfigError, DdgError
+from ddg.errors import ConfigError, DatasetError, DdgError
 from ddg_viz import _defaults as D
 from ddg_viz._layout import Layout, available, load_layout
 from ddg_viz._scene_data import BundleCache
@@ -52,6 +52,7 @@ class App:
         scorers: list[Scorer] | None = None,
         serve: bool = True,
         record_dir: str | Path | None = None,
+        scene: str | None = None,
     ) -> None:
         self.errors: list[tuple[str, str]] = []
         self.record_dir = Path(record_dir) if record_dir else Path.cwd() / D.RECORD_DIR
@@ -86,11 +87,25 @@ class App:
         self.sessions: dict[int, Session] = {}
         self.last_state: dict | None = None
         """What the last closed page showed (``Session.state``): a reload resumes there."""
+        self.scene = self._check_scene(scene)
+        """The scene a new page opens (None: the first of the Browse list); a reload still
+        resumes where the last page was."""
         self.server = None
         if serve:
             self._serve(host, port)
 
     # -- start-up ----------------------------------------------------------------------------
+
+    def _check_scene(self, scene: str | None) -> str | None:
+        if scene is None or self.dataset is None:
+            return scene
+        if not self.dataset.has_scene(scene):
+            ids = self.dataset.scenes(columns=["scene_id"]).column("scene_id").to_pylist()
+            more = f" (and {len(ids) - 20} more)" if len(ids) > 20 else ""
+            self.dataset.close()
+            raise DatasetError(f"--scene {scene!r} is not in {self.dataset.root}; scenes: "
+                               f"{', '.join(ids[:20])}{more}")  # fmt: skip
+        return scene
 
     def _error(self, title: str, body: str) -> None:
         self.errors.append((title, body))
@@ -163,8 +178,9 @@ class App:
 
     def _first_scene(self, session: Session) -> None:
         """A new page opens a scene at once: the one the last closed page showed (a reload
-        resumes there, grasp included), else the first scene of the Browse list as the page
-        showed it on connecting. Nothing opens if the user opened a scene meanwhile."""
+        resumes there, grasp included), else the app's ``scene``, else the first scene of the
+        Browse list as the page showed it on connecting. Nothing opens if the user opened a
+        scene meanwhile."""
         browse = session.panels.get("browse")
         ids = list(browse.scene_ids) if browse is not None else []
         cam = getattr(session.api, "camera", None)
@@ -180,7 +196,9 @@ class App:
                 return
             except DdgError as exc:  # the store changed under it: start fresh
                 log.info("not resuming %s: %s", last, exc)
-        if ids:
+        if self.scene is not None:
+            session.open_scene(self.scene)
+        elif ids:
             session.open_scene(ids[0])
 
     def _disconnect(self, client) -> None:
@@ -261,9 +279,13 @@ def main(argv: list[str] | None = None) -> None:
         default=None,
         help=f"folder for the Record workspace's .rrd files (default ./{D.RECORD_DIR})",
     )
+    p.add_argument("--scene", default=None, help="scene a new page opens (default: the first)")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    app = App(a.data, a.em, a.layout, a.host, a.port, record_dir=a.record_dir)
+    try:
+        app = App(a.data, a.em, a.layout, a.host, a.port, record_dir=a.record_dir, scene=a.scene)
+    except DdgError as exc:
+        p.exit(2, f"ddg-viz: {exc}\n")
     try:
         while True:
             time.sleep(3600)

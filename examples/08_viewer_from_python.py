@@ -2,8 +2,8 @@
 
 Starts ``ddg_viz.App`` (what ``ddg-viz`` runs) on the bundled demo store with the shipped EM
 evaluator, bound to loopback, with a viewer layout from ``layouts/`` (browse, compare-ranking,
-debug-failure, tune). Every page that connects opens the chosen scene: the app opens on a new
-page the scene in ``App.last_state`` (what the last closed page showed), so the script seeds it.
+debug-failure, tune). Every page that connects opens the chosen scene (``App(scene=...)``; a
+reloaded page resumes where it was).
 It prints the URL and serves until Ctrl-C, or for ``--serve-seconds``.
 
 Run: ``.venv/bin/python examples/08_viewer_from_python.py [--scene can_017-0] [--layout tune]``
@@ -17,7 +17,6 @@ from pathlib import Path
 import tyro
 
 from ddg.em import SHIPPED_DIR
-from ddg.errors import DatasetError, known
 from ddg_viz import App
 
 DEMO_STORE = Path(__file__).resolve().parents[1] / "data" / "demo"
@@ -42,14 +41,9 @@ def main(
         em: Load the shipped EM checkpoints as rankers (--no-em: GM likelihood only).
         data: Store directory.
     """
-    app = App(data, SHIPPED_DIR if em else None, layout, host="127.0.0.1", port=port)
+    # an unknown scene is one DatasetError naming the store's scenes, before anything serves
+    app = App(data, SHIPPED_DIR if em else None, layout, host="127.0.0.1", port=port, scene=scene)
     try:
-        ds = app.require_dataset()
-        if not ds.has_scene(scene):
-            ids = ds.scenes(columns=["scene_id"]).column("scene_id").to_pylist()
-            raise DatasetError(f"no scene {scene!r} in {data}; scenes: {known(ids)}")
-        # App has no "first scene" option: a new page resumes last_state, so seed it.
-        app.last_state = {"scene_id": scene, "layout": app.layout.name}
         rankers = ", ".join(app.scorer_names())
         print(f"layout {app.layout.name!r}, scene {scene}, rankers: {rankers}")
         print(f"serving http://127.0.0.1:{app.server.get_port()}", flush=True)

@@ -378,3 +378,15 @@ def test_filter_table_row_replay_in_the_browser(tmp_path):
                 b.close()
     finally:
         a.stop()
+
+
+def test_the_app_can_open_a_chosen_scene_on_every_new_page():
+    with pytest.raises(DdgError, match="--scene 'nope-0' is not in .*scenes: .*mug_021-0"):
+        App(DEMO_DATA, None, "browse", port=free_port(), scene="nope-0")
+    a = App(DEMO_DATA, None, "browse", port=free_port(), scene="pan_000-0")
+    try:
+        s = a.session_for_test()
+        a._first_scene(s)
+        assert s.bundle.scene_id == "pan_000-0" != s.panels["browse"].scene_ids[0]
+    finally:
+        a.stop()
