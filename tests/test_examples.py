@@ -88,7 +88,7 @@ def test_07_record_scene(tmp_path):
 def test_08_viewer_from_python():
     port = free_port()
     cmd = [sys.executable, str(EXAMPLES / "08_viewer_from_python.py"), "--no-em", "--port",
-           str(port), "--serve-seconds", "20"]  # fmt: skip
+           str(port), "--serve-seconds", "8"]  # fmt: skip
     p = subprocess.Popen(cmd, cwd=ROOT, env=ENV, stdout=subprocess.PIPE, text=True)
     try:
         t0, url = time.monotonic(), None
