@@ -52,7 +52,9 @@ def _check(names, valid, what: str) -> None:
 
 
 def available(folder: Path = LAYOUTS) -> list[str]:
-    return sorted(p.stem for p in Path(folder).glob("*.toml"))
+    """The viewer layouts in ``folder``: every ``*.toml`` except rerun blueprints
+    (``rerun_*.toml``, the layouts of ``ddg record``, which the viewer cannot apply)."""
+    return sorted(p.stem for p in Path(folder).glob("*.toml") if not p.stem.startswith("rerun_"))
 
 
 def load_layout(name_or_path: str | None, folder: Path = LAYOUTS) -> Layout:

@@ -283,6 +283,10 @@ def test_shipped_layouts_load(name):
     assert load_layout(name).name == name
 
 
+def test_rerun_blueprints_are_not_offered_as_viewer_layouts():
+    assert "rerun_scene" not in available() and "browse" in available()
+
+
 def test_only_loopback_counts_as_loopback():
     assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
     assert not is_loopback("0.0.0.0")
