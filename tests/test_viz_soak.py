@@ -89,7 +89,9 @@ def _script(s, k: int, stop, log: list) -> None:
             s.open_scene(mine)
         assert s.bundle.scene_id == mine, (k, s.bundle.scene_id, mine)
         s.rerank(rankers[n % len(rankers)])
-        s.panels["replay"].wait(60)
+        # the soak checks that pages keep their own state, not latency (bench_viz_browse times
+        # that): with eight scripts tuning on two cores a 0.4 s replay job has taken over 60 s
+        s.panels["replay"].wait(180)
         if "emg" in rankers:
             s.rerank("emg")
             s.panels["tune"].run(animate_s=0.0)
