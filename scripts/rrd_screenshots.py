@@ -23,7 +23,7 @@ from playwright.sync_api import sync_playwright
 
 from ddg.data import Dataset
 from ddg.em import shipped_checkpoint
-from ddg.record import drop_empty_views, load_layout, record_scene
+from ddg.record import drop_empty_views, grid_layout, load_layout, record_scene
 from ddg_viz._defaults import DEMO_DATA
 
 LOAD_S = 90.0
@@ -70,9 +70,7 @@ def main(out: Path) -> None:
             f"can_017-0: {s.bytes / 1e6:.1f} MB, {s.n_candidates} candidates, {s.n_trials} trials"
         )
         shoot(whole, out / "rerun_recording.png")
-        lay = drop_empty_views(load_layout(), tuning=False, trials=True)
-        lay["group"] = {"all": {"kind": "grid", "items": list(lay["view"])}}
-        lay["root"], lay["collapse_panels"] = "all", True
+        lay = grid_layout(drop_empty_views(load_layout(), tuning=False, trials=True))
         grid = Path(tmp) / "grid.rrd"
         record_scene(grid, ds, "can_017-0", grasps="top:3", layout=lay)
         shoot(grid, out / "rerun_all_views.png")

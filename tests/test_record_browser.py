@@ -67,13 +67,11 @@ def grid_rrd(tmp_path_factory):
     from test_viz_session import demo_data_or_skip
 
     from ddg.data import Dataset
-    from ddg.record import drop_empty_views, load_layout, record_scene
+    from ddg.record import drop_empty_views, grid_layout, load_layout, record_scene
 
     demo = demo_data_or_skip()
-    lay = drop_empty_views(load_layout(), tuning=False, trials=True)
+    lay = grid_layout(drop_empty_views(load_layout(), tuning=False, trials=True))
     names = list(lay["view"])
-    lay["group"] = {"all": {"kind": "grid", "items": names}}
-    lay["root"], lay["collapse_panels"] = "all", True
     out = tmp_path_factory.mktemp("rrd") / "grid.rrd"
     with Dataset.open(demo) as ds:
         record_scene(out, ds, "can_017-0", grasps="top:3", layout=lay)

@@ -172,13 +172,4 @@ class ShardArrays:
 
     def recording(self, spans: tuple[int, int, int, int]) -> TrialRecording | None:
         """The recording of one grasp from its (frame start, frames, contact start, contacts)."""
-        f0, nf, c0, nc = (int(v) for v in spans)
-        if nf == 0:
-            return None
-        out = {f: self.rows(f"rec_{f}", f0, f0 + nf) for f in _FRAME_FIELDS}
-        out.update({f: self.rows(f"rec_{f}", c0, c0 + nc) for f in _CONTACT_FIELDS})
-        counts = self.rows("rec_contact_count", f0, f0 + nf)
-        if any(v is None for v in out.values()) or counts is None:
-            raise DatasetError(f"array group {self.path} lacks recording arrays")
-        out["contact_offsets"] = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
-        return TrialRecording.from_arrays(out)
+        return self.recordings([spans])[0]

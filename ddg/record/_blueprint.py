@@ -28,6 +28,7 @@ __all__ = [
     "LayoutContext",
     "build_blueprint",
     "drop_empty_views",
+    "grid_layout",
     "load_layout",
     "views_showing",
     "without_views",
@@ -217,6 +218,18 @@ def drop_empty_views(layout: dict, *, tuning: bool, trials: bool, gm_beside: boo
     if not gm_beside:
         gone += [n for n, v in layout["view"].items() if v.get("origin") == "ranking/gm"]
     return without_views(layout, gone) if gone else layout
+
+
+def grid_layout(layout: dict) -> dict:
+    """A copy of a loaded layout with all its views in one grid and rerun's panels folded:
+    every view on screen at once, as the browser test and the docs screenshots need (rerun
+    draws its tabs on a canvas, where they cannot be clicked by name)."""
+    import copy
+
+    out = copy.deepcopy(layout)
+    out["group"] = {"all": {"kind": "grid", "items": list(out["view"])}}
+    out["root"], out["collapse_panels"] = "all", True
+    return out
 
 
 def build_blueprint(

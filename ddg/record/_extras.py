@@ -16,9 +16,36 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from ddg.errors import ConfigError, DatasetError
+from ddg.errors import ConfigError, DatasetError, DdgError
 
-__all__ = ["check_tune_methods", "log_gm1_densities", "log_top_tunings"]
+__all__ = [
+    "check_tune_methods",
+    "load_ranker",
+    "log_gm1_densities",
+    "log_top_tunings",
+    "ranker_input",
+]
+
+
+def load_ranker(checkpoint: str | os.PathLike, hand_name: str, flag: str = "--em"):
+    """The ranker of an EM checkpoint; one DdgError naming ``flag`` when torch is missing."""
+    try:
+        from ddg.em import load_checkpoint, make_ranker
+    except ImportError as exc:  # torch missing
+        raise DdgError(f"{flag} {checkpoint}: ddg.em cannot be imported ({exc})") from exc
+    model, config, _ = load_checkpoint(Path(checkpoint), hand=hand_name)
+    return make_ranker(model, config)
+
+
+def ranker_input(ranker, arrays: dict, k: int):
+    """What ``ranker`` reads of view row ``k`` of ``Dataset.scene_arrays``: the stored EM image
+    when the store has one and the ranker reads images, else ``store_view_input`` (the EM
+    image from the stored DDG depth PNG, as ``ddg train-em`` trains on, or EM-G's cloud)."""
+    from ddg.em._store_source import store_view_input
+
+    if arrays["em"] is not None and ranker.view_input == "image":
+        return np.asarray(arrays["em"][k], np.float32)
+    return store_view_input(ranker, arrays, k)
 
 
 def log_gm1_densities(rec: rr.RecordingStream, hand_name: str, cloud, view, seed: int = 0
@@ -73,19 +100,13 @@ def log_top_tunings(
     Returns the :class:`ddg.opt.TuneResult` of each method.
     """
     from ddg.data import to_frame
-    from ddg.em import load_checkpoint, make_ranker
-    from ddg.em._store_source import store_view_input
     from ddg.opt import tune_top
     from ddg.record._trial import log_tuning
 
     wanted = check_tune_methods(methods)
-    model, config, _ = load_checkpoint(Path(checkpoint), hand=hand.name)
-    ranker = make_ranker(model, config)
+    ranker = load_ranker(checkpoint, hand.name, flag="--tune-em")
     view = arrays["views"][k]
-    if arrays["em"] is not None and ranker.view_input == "image":
-        view_input = np.asarray(arrays["em"][k], np.float32)
-    else:
-        view_input = store_view_input(ranker, arrays, k)
+    view_input = ranker_input(ranker, arrays, k)
     w = np.asarray(traj_world, np.float64)
     T_cam_world = np.broadcast_to(np.linalg.inv(view.T_world_cam), (len(w), 4, 4))
     cam = to_frame(w, T_cam_world)

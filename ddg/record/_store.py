@@ -17,7 +17,13 @@ import rerun as rr
 from ddg.data import sql_literal
 from ddg.errors import ConfigError, DatasetError, DdgError, known
 from ddg.record._blueprint import LayoutContext, build_blueprint, drop_empty_views, load_layout
-from ddg.record._extras import check_tune_methods, log_gm1_densities, log_top_tunings
+from ddg.record._extras import (
+    check_tune_methods,
+    load_ranker,
+    log_gm1_densities,
+    log_top_tunings,
+    ranker_input,
+)
 from ddg.record._files import writing_rrd
 from ddg.record._ranking import log_ranking
 from ddg.record._scene import FULL_MESHES, log_candidates, log_scene, scene_framing
@@ -87,13 +93,7 @@ def _em_scores(ds, arrays: dict, rows: list[dict], local: np.ndarray, ckpt: Path
     The image is the stored EM image when the store has one, else it is computed from the
     view's stored DDG depth PNG (``em_image_from_ddg``), as ``ddg train-em`` trains on.
     """
-    try:
-        from ddg.em import load_checkpoint, make_ranker
-        from ddg.em._store_source import store_view_input
-    except ImportError as exc:  # torch missing
-        raise DdgError(f"--em {ckpt}: ddg.em cannot be imported ({exc})") from exc
-    model, config, _ = load_checkpoint(ckpt, hand=ds.info["hand"]["name"])
-    ranker = make_ranker(model, config)
+    ranker = load_ranker(ckpt, ds.info["hand"]["name"])
     views = [v.view_id for v in arrays["views"]]
     view_of = np.array([r["view_id"] for r in rows])
     types = np.array([r["grasp_type"] for r in rows])
@@ -103,10 +103,7 @@ def _em_scores(ds, arrays: dict, rows: list[dict], local: np.ndarray, ckpt: Path
         if int(v) not in views:
             continue  # the paired view was not kept: no image to score on
         k = views.index(int(v))
-        if arrays["em"] is not None and ranker.view_input == "image":
-            view = np.asarray(arrays["em"][k], np.float32)
-        else:
-            view = store_view_input(ranker, arrays, k)
+        view = ranker_input(ranker, arrays, k)
         out[sel] = ranker.score(view, arrays["traj_cam"][local[sel]], types[sel])
     return out
 

@@ -285,14 +285,12 @@ def log_tuning(
 
 
 def _log_posed_static(rec, hand, waypoint: np.ndarray, root: str, color) -> None:
-    """The hand's link meshes posed at one waypoint, static (link frames as Transform3D)."""
+    """The hand's link meshes (:func:`log_hand_static`) posed at one waypoint, static."""
     from ddg.hands import fk
 
+    log_hand_static(rec, hand, root, color=color)
     T = fk(hand, np.asarray(waypoint, np.float64)[None])[0]
     q = _xyzw(T[:, :3, :3])
     for li, name in enumerate(hand.links):
-        mesh = _links(hand)[name]
-        if len(mesh.faces):
-            rec.log(f"{root}/{name}", rr.Transform3D(translation=T[li, :3, 3],
-                    quaternion=rr.Quaternion(xyzw=q[li])), mesh3d(mesh, color=color),
-                    static=True)  # fmt: skip
+        rec.log(f"{root}/{name}", rr.Transform3D(translation=T[li, :3, 3],
+                quaternion=rr.Quaternion(xyzw=q[li])), static=True)  # fmt: skip
