@@ -1,7 +1,7 @@
 """``ddg-viz``: the viser app over a ddg store (start-up, shared read-only state, sessions).
 
-Shared here: the open store, the scene cache, the scorers and GM1 — data, never a selection.
-Each browser client gets its own :class:`~ddg_viz._session.Session`.
+Shared here: the open store, the scene cache, the scorers, GM1 and Compare's set scores — data,
+never a selection. Each browser client gets its own :class:`~ddg_viz._session.Session`.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from pathlib import Path
 
 from ddg.em import find_checkpoints
 from ddg.errors import ConfigError, DatasetError, DdgError
+from ddg.eval import SetScoreCache
 from ddg_viz import _defaults as D
 from ddg_viz._layout import Layout, available, load_layout
 from ddg_viz._scene_data import BundleCache
@@ -63,6 +64,8 @@ class App:
             self.dataset.info.get("hand", {}).get("name", D.HAND) if self.dataset else D.HAND
         )
         self.bundles = BundleCache()
+        self.set_scores = SetScoreCache()
+        """Compare's filtered-set samples and scores, shared by every page (a reloaded one too)."""
         self._scorers: dict[str, Scorer] = {GM_LIKELIHOOD: gm_likelihood()}
         self._add_stored_em()
         checkpoints = find_checkpoints(Path(em) if em else None)

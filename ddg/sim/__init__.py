@@ -7,6 +7,15 @@ are ``success | failure | collided`` with a failure cause from :data:`CAUSES`.
 
 from ddg.sim._assembly import SimModel, build_model, model_for_scene
 from ddg.sim._config import CAUSES, OUTCOMES, PHASES, Cause, Outcome, Phase, TrialConfig
+from ddg.sim._contacts import (
+    FingerContacts,
+    PrecheckSweep,
+    TableContacts,
+    finger_contacts,
+    frame_finger_table,
+    precheck_sweep,
+    table_contacts,
+)
 from ddg.sim._many import TrialJob, load_grasps, simulate_from_file, simulate_many
 from ddg.sim._path import interpolate_path
 from ddg.sim._recipe import ObjectRecipe, resolve_target
@@ -22,19 +31,12 @@ from ddg.sim._timeline import (
     CAUSE_TEXT,
     OUTCOME_TEXT,
     CauseMoment,
-    FingerContacts,
     PhaseSpan,
-    PrecheckSweep,
-    TableContacts,
     cause_moment,
     explain_cause,
-    finger_contacts,
-    frame_finger_table,
     object_lift,
     phase_names,
     phase_spans,
-    precheck_sweep,
-    table_contacts,
     timeline_label,
     wrist_lift,
 )
