@@ -192,32 +192,6 @@ def test_side_by_side_offsets_separate_the_copies_across_the_view():
 # -- panel, server side ----------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def em_dir(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("cmp-em")
-    save_lite_checkpoint(folder)
-    return folder
-
-
-@pytest.fixture(scope="module")
-def tiny_app(tmp_path_factory, em_dir):
-    from ddg_viz._demo_store import build_demo_store
-
-    root = tmp_path_factory.mktemp("cmp") / "store"
-    build_demo_store(root, n_scenes=2, n_grasps=8, n_views=2)
-    a = App(root, em_dir, "browse", port=free_port())
-    yield a
-    a.stop()
-
-
-@pytest.fixture(scope="module")
-def bundled(em_dir):
-    demo_data_or_skip()
-    a = App(DEMO_DATA, em_dir, "browse", port=free_port())
-    yield a
-    a.stop()
-
-
 def _visible(handles) -> list[bool]:
     return [bool(h.visible) for h in handles]
 
@@ -298,8 +272,8 @@ def test_scene_curves_cover_every_scorer(tiny_app):
     assert np.isfinite(cp.gui_scene_prec.data[labels.index("em1_lite") + 1][0])
 
 
-def test_filtered_set_curves_include_the_checkpoint_and_its_roc(bundled):
-    s = bundled.session_for_test()
+def test_filtered_set_curves_include_the_checkpoint_and_its_roc(bundled_app):
+    s = bundled_app.session_for_test()
     s.open_scene(s.panels["browse"].scene_ids[0])
     s.rerank("em1_lite")
     cp = s.panels["compare"]
@@ -307,7 +281,7 @@ def test_filtered_set_curves_include_the_checkpoint_and_its_roc(bundled):
     t0 = time.perf_counter()
     cp.compute_set(wait=True)
     first = time.perf_counter() - t0
-    names = bundled.scorer_names()
+    names = bundled_app.scorer_names()
     assert "em1_lite" in names and "EM1 (stored)" in names
     assert set(cp.set_curves) == {*names, OPTIMAL}
     assert cp.set_curves["em1_lite"].scenes == 2
@@ -318,7 +292,7 @@ def test_filtered_set_curves_include_the_checkpoint_and_its_roc(bundled):
     assert q["n"] == 200 and q["tp"] + q["fp"] + q["tn"] + q["fn"] == 200
     assert "AUC" in cp.gui_roc.series[1]["label"] and "TP" in cp.gui_confusion.content
     # cached per (filter, scorer): a second page gets it at once
-    t = bundled.session_for_test()
+    t = bundled_app.session_for_test()
     t.open_scene(t.panels["browse"].scene_ids[0])
     t.panels["compare"].gui_max_scenes.value = 2
     t0 = time.perf_counter()

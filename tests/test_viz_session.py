@@ -42,40 +42,8 @@ def save_lite_checkpoint(folder: Path, hand_name: str = "dlr2", stem: str = "em1
     return save_checkpoint(folder / f"{stem}.safetensors", build_model(config), config, meta)
 
 
-@pytest.fixture(scope="session")
-def em_dir(tmp_path_factory) -> Path:
-    folder = tmp_path_factory.mktemp("em")
-    save_lite_checkpoint(folder)
-    return folder
-
-
-@pytest.fixture(scope="session")
-def demo_store(tmp_path_factory):
-    from ddg_viz._demo_store import build_demo_store
-
-    root = tmp_path_factory.mktemp("viz") / "store"
-    build_demo_store(root, n_scenes=2, n_grasps=8, n_views=2)
-    return root
-
-
-@pytest.fixture(scope="module")
-def app(demo_store, em_dir):
-    a = App(demo_store, em_dir, "browse", port=free_port())
-    yield a
-    a.stop()
-
-
-@pytest.fixture(scope="module")
-def bundled_app(em_dir):
-    """The app on the bundled demo store (real GM1 grasps, simulated outcomes, recordings)."""
-    demo_data_or_skip()
-    a = App(DEMO_DATA, em_dir, "browse", port=free_port())
-    yield a
-    a.stop()
-
-
-def test_open_scene_creates_layers(app):
-    s = app.session_for_test()
+def test_open_scene_creates_layers(tiny_app):
+    s = tiny_app.session_for_test()
     sid = s.panels["browse"].scene_ids[0]
     s.open_scene(sid)
     assert s.bundle.scene_id == sid
@@ -88,8 +56,8 @@ def test_open_scene_creates_layers(app):
     assert len(s.bundle.cloud(s.view_id)) > 100
 
 
-def test_select_grasp_loads_replay_and_plays(app):
-    s = app.session_for_test()
+def test_select_grasp_loads_replay_and_plays(tiny_app):
+    s = tiny_app.session_for_test()
     s.open_scene(s.panels["browse"].scene_ids[0])
     i = next(k for k in range(len(s.candidates)) if s.candidates.outcome[k] != "collided")
     s.select_candidate(i)
@@ -102,16 +70,16 @@ def test_select_grasp_loads_replay_and_plays(app):
     assert s.candidate_facts(i)["outcome"] == s.candidates.outcome[i]
 
 
-def test_em_checkpoint_is_offered_as_a_ranker(app):
-    s = app.session_for_test()
-    assert "em1_lite" in app.scorer_names() and app.scorer("em1_lite").tunable
+def test_em_checkpoint_is_offered_as_a_ranker(tiny_app):
+    s = tiny_app.session_for_test()
+    assert "em1_lite" in tiny_app.scorer_names() and tiny_app.scorer("em1_lite").tunable
     assert "em1_lite" in s.panels["compare"].gui_scorer.options
 
 
-def test_rerank_with_em_checkpoint_scores_each_grasp_on_its_view(app):
+def test_rerank_with_em_checkpoint_scores_each_grasp_on_its_view(tiny_app):
     from ddg.em import to_camera_frame
 
-    s = app.session_for_test()
+    s = tiny_app.session_for_test()
     s.open_scene(s.panels["browse"].scene_ids[0])
     s.rerank("em1_lite")
     c, r = s.candidates, s.ranking
@@ -119,7 +87,7 @@ def test_rerank_with_em_checkpoint_scores_each_grasp_on_its_view(app):
     assert np.all((r.scores > 0) & (r.scores < 1))
     v = int(c.view_id[0])
     sel = np.flatnonzero(c.view_id == v)
-    direct = app.scorer("em1_lite").ranker.score(
+    direct = tiny_app.scorer("em1_lite").ranker.score(
         s.bundle.em_image(v),
         to_camera_frame(c.waypoints[sel], s.bundle.view(v).T_world_cam),
         c.grasp_type[sel],
@@ -129,8 +97,8 @@ def test_rerank_with_em_checkpoint_scores_each_grasp_on_its_view(app):
     assert np.isfinite(s.panels["compare"].curves["optimal"][0])
 
 
-def test_tune_ga1_starts_at_the_em_top_grasp_through_ddg_opt(app):
-    s = app.session_for_test()
+def test_tune_ga1_starts_at_the_em_top_grasp_through_ddg_opt(tiny_app):
+    s = tiny_app.session_for_test()
     s.open_scene(s.panels["browse"].scene_ids[1])
     s.rerank("em1_lite")
     tune = s.panels["tune"]
@@ -143,8 +111,8 @@ def test_tune_ga1_starts_at_the_em_top_grasp_through_ddg_opt(app):
     assert "tune GA1" in s.events
 
 
-def test_tune_sa_on_the_selected_grasp_uses_the_panel_parameters(app):
-    s = app.session_for_test()
+def test_tune_sa_on_the_selected_grasp_uses_the_panel_parameters(tiny_app):
+    s = tiny_app.session_for_test()
     s.open_scene(s.panels["browse"].scene_ids[0])
     s.rerank("em1_lite")
     s.select_candidate(3)
@@ -157,8 +125,8 @@ def test_tune_sa_on_the_selected_grasp_uses_the_panel_parameters(app):
     assert res.score >= res.start_score
 
 
-def test_tune_rejects_an_out_of_range_parameter_with_a_notification(app):
-    s = app.session_for_test()
+def test_tune_rejects_an_out_of_range_parameter_with_a_notification(tiny_app):
+    s = tiny_app.session_for_test()
     s.open_scene(s.panels["browse"].scene_ids[0])
     s.rerank("em1_lite")
     tune = s.panels["tune"]
@@ -168,8 +136,8 @@ def test_tune_rejects_an_out_of_range_parameter_with_a_notification(app):
     assert tune.result is None
 
 
-def test_tune_with_gm_likelihood_says_it_needs_an_em_checkpoint(app, demo_store):
-    s = app.session_for_test()
+def test_tune_with_gm_likelihood_says_it_needs_an_em_checkpoint(tiny_app, demo_store):
+    s = tiny_app.session_for_test()
     s.open_scene(s.panels["browse"].scene_ids[0])
     s.rerank("GM likelihood")
     s.guard("Tune", s.panels["tune"].run, 0.0)
@@ -199,8 +167,8 @@ def test_simulate_tuned_grasp_shows_original_and_tuned_side_by_side(bundled_app)
     assert "| original |" in tune.gui_result.content and "| tuned |" in tune.gui_result.content
 
 
-def test_two_sessions_keep_independent_selections(app):
-    a, b = app.session_for_test(), app.session_for_test()
+def test_two_sessions_keep_independent_selections(tiny_app):
+    a, b = tiny_app.session_for_test(), tiny_app.session_for_test()
     ids = a.panels["browse"].scene_ids
     a.open_scene(ids[0])
     b.open_scene(ids[1])
@@ -209,8 +177,8 @@ def test_two_sessions_keep_independent_selections(app):
     assert a.selected == 1 and b.selected is None
 
 
-def test_browse_filter_counts_and_escapes_quotes(app):
-    s = app.session_for_test()
+def test_browse_filter_counts_and_escapes_quotes(tiny_app):
+    s = tiny_app.session_for_test()
     br = s.panels["browse"]
     total = br.counts["grasps"]
     br.filters = {"outcome": "success"}
@@ -272,9 +240,9 @@ def test_checkpoint_for_another_hand_is_a_notification(demo_store, em_dir, tmp_p
         a.stop()
 
 
-def test_unknown_ranker_is_an_error(app):
+def test_unknown_ranker_is_an_error(tiny_app):
     with pytest.raises(DdgError, match="known: GM likelihood"):
-        app.scorer("EM9")
+        tiny_app.scorer("EM9")
 
 
 @pytest.mark.parametrize("name", ["browse", "debug-failure", "compare-ranking", "tune"])
@@ -305,8 +273,8 @@ def test_record_writes_the_scene_on_screen(bundled_app, tmp_path, monkeypatch):
     assert out.stat().st_size > 100_000
 
 
-def test_the_scene_dropdown_follows_a_scene_opened_elsewhere(app):
-    s = app.session_for_test()
+def test_the_scene_dropdown_follows_a_scene_opened_elsewhere(tiny_app):
+    s = tiny_app.session_for_test()
     browse = s.panels["browse"]
     second = browse.scene_ids[1]
     assert not browse.gui_scenes.value.startswith(second)
