@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -152,3 +154,244 @@ def test_a_view_too_sparse_for_the_gm_leaves_the_scene_out(tmp_path):
     assert sorted(p.name for p in (tmp_path / "s" / "meta" / "left_out").iterdir()) == sorted(
         plan_scenes("test", 2)
     )
+
+
+_DIED = "NodeDiedError after 3 retries: the node died"
+
+
+def _one_failure_then_no_proposals(calls):
+    """A ``_generate._results`` stand-in: the first scene of the first run fails for good (as a
+    Ray task does after its retries), every other scene comes back without proposals."""
+    from ddg.data._generate import SceneData, SceneFailure
+
+    def results(todo, config, workers, ray_address, gm=None):
+        calls.append(list(todo))
+        for s in todo:
+            if len(calls) == 1 and s == todo[0]:
+                yield s, SceneFailure(_DIED)
+            else:
+                yield s, SceneData(None, [], [], [], np.zeros((0, 10, 0)), None, None)
+
+    return results
+
+
+def test_a_failed_scene_is_reported_and_the_rerun_retries_it(tmp_path, monkeypatch):
+    from ddg.data import _generate
+
+    calls: list[list[str]] = []
+    monkeypatch.setattr(_generate, "_results", _one_failure_then_no_proposals(calls))
+    config = GenerateConfig(split="test", scenes=3)
+    ids = plan_scenes("test", 3)
+    first = generate(tmp_path / "s", config, progress=False)
+    assert first["failed"] == {ids[0]: _DIED}
+    assert first["left_out"] == 2 and first["written"] == 0
+    assert not (tmp_path / "s" / "meta" / "left_out" / ids[0]).exists()  # not marked as done
+    again = generate(tmp_path / "s", config, progress=False)
+    assert calls[1] == [ids[0]], "the re-run should redo the failed scene alone"
+    assert again["failed"] == {} and again["already_done"] == 2 and again["left_out"] == 1
+
+
+def test_the_cli_exits_1_naming_each_failed_scene(tmp_path, monkeypatch, capsys):
+    import json
+
+    from ddg.cli import main
+    from ddg.data import _generate
+
+    monkeypatch.setattr(_generate, "_results", _one_failure_then_no_proposals([]))
+    status = main(["generate", "--out", str(tmp_path / "s"), "--split", "test", "--scenes", "2",
+                   "--json"])  # fmt: skip
+    out, err = capsys.readouterr()
+    assert status == 1
+    first = plan_scenes("test", 1)[0]
+    assert json.loads(out)["failed"] == {first: _DIED}
+    assert f"1 scenes failed for good (not written):\n  {first}: {_DIED}\n" in err
+    assert "re-run the same command to retry them" in err
+
+
+def test_zero_workers_is_an_error(tmp_path):
+    with pytest.raises(ConfigError, match="workers must be >= 1; got 0"):
+        generate(tmp_path / "s", GenerateConfig(split="test", scenes=1), workers=0)
+    assert not (tmp_path / "s").exists()
+
+
+# -- the worker pool: a bounded window, Ctrl-C, a killed parent ---------------------------------
+
+
+def _fake_worker(args):
+    """A stand-in for ``_generate._worker`` that spawned workers import from this module: a
+    0.2 s "scene" with one success and a 1 MB array."""
+    import time
+    from types import SimpleNamespace
+
+    from ddg.data._generate import SceneData
+
+    scene_id, _ = args
+    time.sleep(0.2)
+    success = SimpleNamespace(outcome="success", cause=None)
+    return scene_id, SceneData(None, [], [], [success], np.ones((1, 10, 12_800)), None, None)
+
+
+def test_the_pool_keeps_a_bounded_window_and_drops_written_scenes(tmp_path, monkeypatch):
+    import weakref
+    from concurrent.futures import ProcessPoolExecutor
+
+    from ddg.data import _generate
+    from ddg.data._writer import DatasetWriter
+
+    monkeypatch.setattr(_generate, "_worker", _fake_worker)
+    submitted = []
+    submit = ProcessPoolExecutor.submit
+
+    def counting_submit(self, fn, *args, **kwargs):
+        submitted.append(args[0][0])
+        return submit(self, fn, *args, **kwargs)
+
+    refs, alive, in_flight = [], [], []
+
+    def write_scene(self, scene, views, depth, grasps, trajectories, *args, **kwargs):
+        refs.append(weakref.ref(trajectories))
+        alive.append(sum(r() is not None for r in refs[:-1]))  # earlier scenes still in memory
+        in_flight.append(len(submitted) - len(refs) + 1)  # submitted, not written, this one too
+
+    monkeypatch.setattr(ProcessPoolExecutor, "submit", counting_submit)
+    monkeypatch.setattr(DatasetWriter, "write_scene", write_scene)
+    workers, n = 2, 16
+    s = generate(tmp_path / "s", GenerateConfig(split="test", scenes=n), workers=workers,
+                 progress=False)  # fmt: skip
+    assert s["written"] == n and len(refs) == n and sorted(submitted) == plan_scenes("test", n)
+    # Submitting everything at once kept every result alive in its future (15.8 GB at 612).
+    assert max(alive) <= 1, alive
+    assert max(in_flight) <= _generate.WINDOW_PER_WORKER * workers, in_flight
+
+
+def _children(pid: int) -> list[int]:
+    """Pids whose parent is ``pid`` (from /proc; psutil is not a dependency)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _running(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _pool_workers(pid: int) -> list[int]:
+    """The spawned worker processes of ``pid`` (not its resource tracker)."""
+    out = []
+    for c in _children(pid):
+        try:
+            cmdline = Path(f"/proc/{c}/cmdline").read_bytes()
+        except OSError:
+            continue
+        if b"spawn_main" in cmdline and b"resource_tracker" not in cmdline:
+            out.append(c)
+    return out
+
+
+def _generate_cmd(root, scenes: int) -> list[str]:
+    import sys
+
+    return [sys.executable, "-m", "ddg.cli", "generate", "--out", str(root), "--split", "test",
+            "--scenes", str(scenes), "--per-type", "1", "--n-views", "4", "--no-record",
+            "--workers", "2", "--json"]  # fmt: skip
+
+
+def _wait_for(what: str, cond, proc, timeout_s: float) -> None:
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        assert proc.poll() is None, f"generation ended before {what}"
+        assert time.monotonic() < deadline, f"no {what} within {timeout_s:g} s"
+        time.sleep(0.1)
+
+
+needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="needs /proc")
+
+
+@needs_proc
+@pytest.mark.slow
+def test_ctrl_c_stops_generation_at_once_and_the_rerun_resumes(tmp_path):
+    import json
+    import os
+    import signal
+    import subprocess
+    import time
+
+    root = tmp_path / "store"
+    cmd = _generate_cmd(root, scenes=4)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # fmt: skip
+    workers: list[int] = []
+    try:
+        _wait_for("scene committed", lambda: _committed_scenes(root) >= 1, proc, 300)
+        workers = _pool_workers(proc.pid)
+        assert workers, "no worker processes to stop"
+        t0 = time.monotonic()
+        os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole group
+        _, err = proc.communicate(timeout=30)
+        stop_s = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        for w in workers:
+            if _running(w):
+                os.kill(w, signal.SIGKILL)
+    # Before: the parent waited for every queued scene (shutdown(wait=True)) before exiting.
+    assert stop_s < 5.0, f"took {stop_s:.1f} s to stop"
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "re-run the same command to resume" in err, err
+    assert not [w for w in workers if _running(w)], "workers outlived the interrupted parent"
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=400)
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["already_done"] >= 1
+    assert summary["already_done"] + summary["written"] + summary["left_out"] == 4
+    with Dataset.open(root) as ds:
+        g = ds.grasps(columns=["grasp_id", "scene_id"]).to_pylist()
+        n_scenes = ds.count_scenes()
+    ids = [r["grasp_id"] for r in g]
+    assert len(ids) == len(set(ids)), "a grasp was written twice"
+    assert len({r["scene_id"] for r in g}) == n_scenes
+
+
+@needs_proc
+@pytest.mark.slow
+def test_workers_exit_when_the_parent_is_killed(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import time
+
+    root = tmp_path / "store"
+    proc = subprocess.Popen(_generate_cmd(root, scenes=4),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)  # fmt: skip
+    workers: list[int] = []
+    try:
+        # Mid-run, as in the report: the workers' check of their parent starts once they
+        # have imported ddg, a few seconds after they are spawned.
+        _wait_for("scene committed", lambda: _committed_scenes(root) >= 1, proc, 300)
+        workers = _pool_workers(proc.pid)
+        assert len(workers) == 2, workers
+        os.kill(proc.pid, signal.SIGKILL)  # the parent only: its workers are not signalled
+        proc.wait()
+        deadline = time.monotonic() + 3.0
+        while any(_running(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        orphans = [w for w in workers if _running(w)]
+    finally:
+        for w in workers:
+            if _running(w):
+                os.kill(w, signal.SIGKILL)
+    assert not orphans, f"worker processes {orphans} outlived their killed parent by 3 s"

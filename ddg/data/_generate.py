@@ -14,13 +14,31 @@ Scenes are planned deterministically: scene k of a split is object ``k mod n`` o
 seed ``k div n`` (so ``--scenes N`` always names the same N scenes). Generation is resumable:
 committed scenes are in the store, left-out scenes leave a marker in ``meta/left_out/``; a re-run
 of the same command skips both, so a ``kill -9`` at any moment loses and duplicates nothing.
-Scenes run in worker processes (or Ray tasks); the parent process is the only writer.
+
+Scenes run in worker processes (or Ray tasks, ``ddg.data._ray``); the parent process is the only
+writer. Three habits keep a long run safe:
+
+- **A bounded window.** At most ``2 × workers`` scenes are submitted and not yet written; the next
+  one is submitted when one is written. A finished scene (about 26 MB at the paper's settings,
+  mostly its 20 float depth images) is dropped as soon as it is written, so the parent's memory
+  stays flat however many scenes are planned (submitting them all at once kept every result
+  alive in its future: 15.8 GB after 612 scenes).
+- **Ctrl-C stops now.** Workers ignore SIGINT (a terminal sends it to the whole process group);
+  the parent cancels what is queued, terminates the workers, closes the writer and raises
+  :class:`GenerationInterrupted` with the summary so far. A scene caught mid-write is an
+  uncommitted shard, which the next run removes and redoes.
+- **Workers die with the parent.** Each worker polls its parent's pid (every ``PARENT_POLL_S``,
+  from the moment it has imported ddg) and exits when the parent is gone (``kill -9``),
+  instead of running on as an orphan that holds a CPU and never delivers its scene.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import os
+import signal
+import threading
 import time
 from collections import Counter
 from pathlib import Path
@@ -29,7 +47,22 @@ import numpy as np
 
 from ddg.errors import ConfigError, SensingError, known
 
-__all__ = ["GenerateConfig", "SceneData", "generate", "generate_scene", "plan_scenes"]
+__all__ = [
+    "GenerateConfig",
+    "GenerationInterrupted",
+    "SceneData",
+    "SceneFailure",
+    "generate",
+    "generate_scene",
+    "plan_scenes",
+]
+
+WINDOW_PER_WORKER = 2
+"""Scenes in flight (submitted, not yet written) per worker: one running, one queued behind it
+so a worker never waits for the parent's write."""
+
+PARENT_POLL_S = 0.5
+"""How often a worker checks that its parent is alive, s."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,6 +122,26 @@ class SceneData:
     @property
     def n_success(self) -> int:
         return sum(g.outcome == "success" for g in self.grasps)
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneFailure:
+    """A scene whose task failed for good (on Ray: after its retries); reported, not written."""
+
+    reason: str
+    """What failed, e.g. ``NodeDiedError: ...`` or the scene code's exception."""
+
+
+class GenerationInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped :func:`generate`; ``summary`` counts what was committed before it.
+
+    A ``KeyboardInterrupt``, so callers that catch that keep working; the workers are stopped and
+    the writer closed by the time it is raised, and the same call resumes the set.
+    """
+
+    def __init__(self, summary: dict) -> None:
+        super().__init__("generation interrupted")
+        self.summary = summary
 
 
 def plan_scenes(split: str, n: int) -> list[str]:
@@ -177,6 +230,23 @@ def _worker(args):
     return scene_id, generate_scene(scene_id, config)
 
 
+def _worker_init(parent_pid: int) -> None:
+    """Run in each worker process before its first scene: leave SIGINT to the parent, and exit
+    when the parent dies."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    watch = threading.Thread(target=_exit_with_parent, args=(parent_pid,), daemon=True)
+    watch.start()
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    # A dead parent's children are re-parented (to init or a subreaper), so getppid() changes.
+    # Polling, not prctl(PR_SET_PDEATHSIG): that fires when the *thread* that started the
+    # worker exits, and it is Linux-only.
+    while os.getppid() == parent_pid:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
+
+
 def generate(
     root: str | os.PathLike,
     config: GenerateConfig,
@@ -188,8 +258,13 @@ def generate(
     """Generate (or complete) the planned scenes of ``config`` into the store at ``root``.
 
     ``gm`` replaces the shipped GM (in this process only, so not with workers or Ray).
-    Returns a summary: planned, already done, written, left out (no success), grasps, outcomes.
+    Returns a summary: planned, already done, written, left out (no success), failed (scene id →
+    reason; only Ray reports failures instead of raising, see ``ddg.data._ray``), grasps,
+    outcomes, seconds. Ctrl-C raises :class:`GenerationInterrupted` once the workers are stopped
+    and the store is closed.
     """
+    if workers < 1:
+        raise ConfigError(f"workers must be >= 1; got {workers}")
     if gm is not None and (workers > 1 or ray_address is not None):
         raise ConfigError("a custom gm runs in this process only: use workers=1 and no Ray")
     from ddg.data._writer import DatasetWriter
@@ -201,43 +276,57 @@ def generate(
     done = {s for s in planned if writer.has_scene(s) or (left_dir / s).exists()}
     todo = [s for s in planned if s not in done]
     summary = {"planned": len(planned), "already_done": len(done), "written": 0,
-               "left_out": 0, "grasps": 0, "outcomes": Counter()}  # fmt: skip
+               "left_out": 0, "failed": {}, "grasps": 0, "outcomes": Counter()}  # fmt: skip
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(todo), unit="scene", desc=f"generate {config.split}")
     t0 = time.perf_counter()
+    results = _results(todo, config, workers, ray_address, gm)
+    interrupted = False
     try:
-        for scene_id, data in _results(todo, config, workers, ray_address, gm):
-            if data.n_success == 0:
-                _mark_left_out(
-                    root, scene_id, "no successful grasp" if data.grasps else "no proposals"
-                )
-                summary["left_out"] += 1
+        for scene_id, data in results:
+            if isinstance(data, SceneFailure):
+                summary["failed"][scene_id] = data.reason
             else:
-                writer.write_scene(data.scene, data.views, data.depth, data.grasps,
-                                   data.trajectories, data.recordings, gm=config.gm.upper(),
-                                   clouds=data.clouds)  # fmt: skip
-                summary["written"] += 1
-            summary["grasps"] += len(data.grasps)
-            summary["outcomes"].update(g.cause or g.outcome for g in data.grasps)
+                _store(writer, root, config, scene_id, data, summary)
+            del data  # stored: free it now, not when the next scene arrives
             if bar is not None:
                 rate = summary["grasps"] / max(time.perf_counter() - t0, 1e-9)
                 bar.set_postfix_str(f"{rate:.1f} grasps/s " + " ".join(
                     f"{k} {v}" for k, v in summary["outcomes"].most_common()))  # fmt: skip
                 bar.update(1)
+    except KeyboardInterrupt:
+        interrupted = True
     finally:
+        results.close()  # stops the workers (and cancels queued scenes) when not exhausted
         if bar is not None:
             bar.close()
         writer.close()
     summary["outcomes"] = dict(summary["outcomes"])
     summary["seconds"] = time.perf_counter() - t0
+    if interrupted:
+        raise GenerationInterrupted(summary)
     return summary
 
 
+def _store(writer, root: Path, config: GenerateConfig, scene_id: str, data: SceneData,
+           summary: dict) -> None:  # fmt: skip
+    """Commit one finished scene, or mark it left out when it has no success."""
+    if data.n_success == 0:
+        _mark_left_out(root, scene_id, "no successful grasp" if data.grasps else "no proposals")
+        summary["left_out"] += 1
+    else:
+        writer.write_scene(data.scene, data.views, data.depth, data.grasps, data.trajectories,
+                           data.recordings, gm=config.gm.upper(), clouds=data.clouds)  # fmt: skip
+        summary["written"] += 1
+    summary["grasps"] += len(data.grasps)
+    summary["outcomes"].update(g.cause or g.outcome for g in data.grasps)
+
+
 def _results(todo, config, workers, ray_address, gm=None):
-    """(scene_id, SceneData) as they finish: in this process, a spawn pool, or Ray tasks."""
+    """(scene_id, SceneData | SceneFailure) as they finish: here, in worker processes, or Ray."""
     if ray_address is not None:
         from ddg.data._ray import ray_results
 
@@ -246,11 +335,55 @@ def _results(todo, config, workers, ray_address, gm=None):
         for s in todo:
             yield s, generate_scene(s, config, gm)
     else:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        yield from _pool_results(todo, config, workers)
 
-        # Not a Pool: its daemonic workers may not start CoACD's guarded child process.
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
-            futures = [ex.submit(_worker, (s, config)) for s in todo]
-            for f in as_completed(futures):
-                yield f.result()
+
+def _pool_results(todo, config, workers: int):
+    """Run the scenes in ``workers`` spawned processes, at most ``WINDOW_PER_WORKER × workers``
+    in flight, yielding each result once and keeping no reference to it afterwards.
+
+    A scene's exception is re-raised here (a bug, not a flaky node: stop rather than burn the
+    rest of the run); closing the generator early (Ctrl-C, an error in the caller) cancels the
+    queued scenes and terminates the workers instead of waiting for them.
+    """
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    window = WINDOW_PER_WORKER * workers
+    # Not a Pool: its daemonic workers may not start CoACD's guarded child process.
+    ex = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
+                             initializer=_worker_init, initargs=(os.getpid(),))  # fmt: skip
+    scenes = iter(todo)
+    pending: set = set()
+    finished = False
+    try:
+        while True:
+            for s in itertools.islice(scenes, window - len(pending)):
+                pending.add(ex.submit(_worker, (s, config)))
+            if not pending:
+                break
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            while done:
+                yield done.pop().result()
+        finished = True
+    finally:
+        if finished:
+            ex.shutdown(wait=True)
+        else:
+            _stop_pool(ex, pending)
+
+
+def _stop_pool(ex, pending) -> None:
+    """Cancel what is queued and end the workers now (``shutdown`` alone waits for them)."""
+    for f in pending:
+        f.cancel()
+    # Python 3.14 has terminate_workers(); before it the executor's processes are private.
+    procs = list((getattr(ex, "_processes", None) or {}).values())
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        p.terminate()
+    for p in procs:
+        p.join(timeout=2.0)
+        if p.is_alive():
+            p.kill()
+            p.join(timeout=2.0)
