@@ -1,30 +1,40 @@
-"""Benchmark of the grasp trial: trials per core-second, and trial wall time over raw mj_step.
+"""Benchmark of the grasp trial: trials per core-second at today's settings against the old ones.
 
-(a) A fixed set of 5 scenes (can, box, bottle, ball, mug-like; own shapes, so the figure does not
-    depend on the object library) × 4 scripted grasps, single process, models compiled once.
-    Reported as trials per CPU-second of this process (``time.process_time``). Goal: >= 5.
+(a) The GM1 reference set (``gm1_reference.py``: 500 GM1 grasps from 25 test scenes, evenly
+    spaced GM ranks), models compiled once. Each grasp runs under the current ``TrialConfig`` and
+    under the settings before issue #16 (``LEGACY``: MuJoCo's auto Jacobian, the full 2 s hold),
+    alternately, so both see the same machine load. Printed: trials per CPU-second of this
+    process (``time.process_time``) for each, their ratio, and the fidelity check: the share of
+    grasps whose outcome (success / failure / collided) and whose failure cause agree. Goals:
+    >= 10 trials per core-second, outcome agreement >= 98 %.
 (b) One trial, then a replay of exactly its mocap/actuator sequence with bare ``mj_step`` calls on
     the same compiled model (checked to reach the same final state, bit for bit). The ratio of
     the trial's time (precheck, control, checks, recording and all) to the bare stepping.
-    Goal: <= 1.3.
+    Goal: <= 1.2.
 
-Run: ``.venv/bin/python benchmarks/bench_sim.py [--repeat 3]``.
+Run: ``.venv/bin/python benchmarks/bench_sim.py [--limit N] [--no-record] [--repeat 3]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from collections import Counter
 
 import mujoco
 import numpy as np
 import trimesh
+from gm1_reference import reference_set
 
 from ddg.hands import load_hand
-from ddg.sim import TrialConfig, build_model, power_grasp_for_cylinder, simulate
+from ddg.scene import scene_from_id
+from ddg.sim import TrialConfig, build_model, model_for_scene, power_grasp_for_cylinder, simulate
 
-GOAL_TRIALS_PER_CORE_S = 5.0
-GOAL_RATIO = 1.3
+GOAL_TRIALS_PER_CORE_S = 10.0
+GOAL_AGREEMENT = 0.98
+GOAL_RATIO = 1.2
+LEGACY = TrialConfig(jacobian="auto", hold_rest_exit=False)
+"""The trial settings before issue #16 (the same protocol; no early hold exit, dense Jacobian)."""
 
 
 def _cylinder(r: float, h: float, z0: float = 0.0) -> trimesh.Trimesh:
@@ -33,65 +43,56 @@ def _cylinder(r: float, h: float, z0: float = 0.0) -> trimesh.Trimesh:
     return m
 
 
-def _scenes():
-    """(name, parts, mass kg, friction, grasp radius m, grasp height m)."""
-    box = trimesh.creation.box(extents=[0.06, 0.06, 0.11])
-    box.apply_translation([0, 0, 0.055])
-    ball = trimesh.creation.icosphere(subdivisions=2, radius=0.035)
-    ball.apply_translation([0, 0, 0.035])
-    handle = trimesh.creation.box(extents=[0.02, 0.012, 0.06])
-    handle.apply_translation([0.045, 0, 0.05])
-    return [
-        ("can", [_cylinder(0.033, 0.12)], 0.3, 0.9, 0.033, 0.12),
-        ("box", [box], 0.25, 0.8, 0.03, 0.11),
-        ("bottle", [_cylinder(0.03, 0.14), _cylinder(0.012, 0.05, 0.14)], 0.06, 0.7, 0.03, 0.14),
-        ("ball", [ball], 0.06, 0.9, 0.035, 0.07),
-        ("mug", [_cylinder(0.035, 0.1), handle], 0.3, 0.6, 0.035, 0.1),
-    ]
+def _kind(cause: str) -> str:
+    return {"success": "success", "collided_table": "collided"}.get(cause, "failure")
 
 
-def _grasps(hand, radius: float, height: float) -> list[np.ndarray]:
-    out = []
-    for yaw, gap in ((0.0, 0.006), (np.pi / 2, 0.006), (np.pi, 0.01), (-np.pi / 3, 0.003)):
-        out.append(
-            power_grasp_for_cylinder(hand, np.zeros(3), radius, height, approach_yaw=yaw, gap=gap)
-        )
-    return out
-
-
-def bench_throughput(hand, repeat: int) -> None:
+def bench_reference(limit: int | None, record: bool) -> None:
+    ref = reference_set()
+    n = len(ref["scene"]) if limit is None else min(limit, len(ref["scene"]))
+    configs = {"now": TrialConfig(record=record), "before": LEGACY.replace(record=record)}
     t0 = time.process_time()
-    models = []
-    for name, parts, mass, friction, r, h in _scenes():
-        sm = build_model(hand, parts, np.zeros(3), np.array([1.0, 0, 0, 0]), mass, friction)
-        models.append((name, sm, _grasps(hand, r, h)))
+    scenes = {sid: scene_from_id(sid) for sid in dict.fromkeys(ref["scene"][:n].tolist())}
+    for scene in scenes.values():
+        model_for_scene(scene)
     t_build = time.process_time() - t0
-    cfg = TrialConfig()
-    counts: dict[str, int] = {}
-    steps = 0
-    n = 0
-    t0 = time.process_time()
-    w0 = time.perf_counter()
-    for _ in range(repeat):
-        for _name, sm, grasps in models:
-            for w in grasps:
-                r = simulate(sm, w, cfg)
-                counts[r.cause or r.outcome] = counts.get(r.cause or r.outcome, 0) + 1
-                steps += r.n_steps
-                n += 1
-    cpu = time.process_time() - t0
-    wall = time.perf_counter() - w0
-    rate = n / cpu
-    print(f"(a) {len(models)} scenes x {len(models[0][2])} grasps x {repeat} repeats = {n} trials")
-    print(f"    outcomes: {dict(sorted(counts.items()))}")
-    print(f"    model build+compile: {t_build:.2f} CPU-s for {len(models)} scenes (once, cached)")
+    cpu = Counter()
+    steps = Counter()
+    causes: dict[str, list[str]] = {k: [] for k in configs}
+    for i in range(n):
+        scene = scenes[str(ref["scene"][i])]
+        order = list(configs) if i % 2 == 0 else list(configs)[::-1]
+        for name in order:
+            t = time.process_time()
+            r = simulate(scene, ref["waypoints"][i], configs[name])
+            cpu[name] += time.process_time() - t
+            steps[name] += r.n_steps
+            causes[name].append(r.cause or r.outcome)
+    rate = {k: n / cpu[k] for k in configs}
+    now, before = causes["now"], causes["before"]
+    agree = np.mean([_kind(a) == _kind(b) for a, b in zip(now, before, strict=True)])
+    agree_cause = np.mean([a == b for a, b in zip(now, before, strict=True)])
     print(
-        f"    {rate:.2f} trials per core-second  (goal >= {GOAL_TRIALS_PER_CORE_S:g}); "
-        f"{cpu / steps * 1e6:.1f} CPU-us per physics step; wall {n / wall:.2f} trials/s"
+        f"(a) GM1 reference set: {n} grasps of {len(scenes)} test scenes "
+        f"(recording {'on' if record else 'off'}); models compiled in {t_build:.1f} CPU-s, once"
     )
+    for name in configs:
+        print(
+            f"    {name:6s}: {rate[name]:5.2f} trials per core-second, "
+            f"{steps[name] / n:6.0f} steps per trial, "
+            f"{cpu[name] / max(steps[name], 1) * 1e6:5.1f} CPU-us per step"
+        )
+    print(f"    outcomes now   : {dict(Counter(now).most_common())}")
+    print(f"    outcomes before: {dict(Counter(before).most_common())}")
     print(
-        f"    including compile: {n / (cpu + t_build):.2f} trials per core-second "
-        "(recording on, 33 Hz)"
+        f"    ratio now / before = {rate['now'] / rate['before']:.2f}x; "
+        f"{rate['now']:.2f} trials per core-second (goal >= {GOAL_TRIALS_PER_CORE_S:g})"
+    )
+    changed = Counter((b, a) for a, b in zip(now, before, strict=True) if a != b)
+    print(
+        f"    fidelity: outcome agreement {agree:.3f} (goal >= {GOAL_AGREEMENT:g}), "
+        f"cause agreement {agree_cause:.3f}; changed (before -> now): "
+        + (", ".join(f"{b} -> {a}: {c}" for (b, a), c in changed.most_common()) or "none")
     )
 
 
@@ -148,11 +149,12 @@ def bench_overhead(hand, repeat: int) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=3, help="repeats of the trial set")
+    parser.add_argument("--limit", type=int, default=None, help="first N reference grasps")
+    parser.add_argument("--no-record", action="store_true", help="trials without recordings")
+    parser.add_argument("--repeat", type=int, default=3, help="repeats of the overhead trial")
     args = parser.parse_args()
-    hand = load_hand("dlr2")
-    bench_throughput(hand, args.repeat)
-    bench_overhead(hand, max(3, args.repeat))
+    bench_reference(args.limit, record=not args.no_record)
+    bench_overhead(load_hand("dlr2"), max(3, args.repeat))
 
 
 if __name__ == "__main__":

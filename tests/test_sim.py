@@ -159,6 +159,52 @@ def test_same_scene_and_grasp_give_identical_results(can_models, grasp, success)
         np.testing.assert_array_equal(again.recording.to_arrays()[k], v, err_msg=k)
 
 
+def _hold_seconds(result) -> float:
+    rec = result.recording
+    t = rec.time[rec.phase == Phase.HOLD]
+    return float(t[-1] - t[0])
+
+
+def test_a_grasp_at_rest_ends_its_hold_early_with_the_same_outcome(can_models, grasp, success):
+    full = simulate(can_models[1.0], grasp, TrialConfig(hold_rest_exit=False))
+    assert full.outcome == success.outcome == Outcome.SUCCESS
+    assert _hold_seconds(full) == pytest.approx(2.0, abs=0.05)
+    cfg = TrialConfig()
+    assert cfg.hold_min_duration - 0.05 <= _hold_seconds(success) < 1.9
+    assert success.n_steps < full.n_steps
+    # At rest at the exit: what the full hold adds is within the rest speed's creep bound.
+    bound = cfg.rest_speed * (cfg.hold_duration - _hold_seconds(success))
+    assert abs(full.lift_drift[2] - success.lift_drift[2]) < bound
+    np.testing.assert_allclose(
+        full.recording.object_pose[-1, :3], success.recording.object_pose[-1, :3], atol=bound
+    )
+
+
+def test_the_hold_runs_in_full_until_everything_is_at_rest(can_models, grasp):
+    never = TrialConfig(rest_speed=1e-12, rest_angular_speed=1e-12)
+    r = simulate(can_models[1.0], grasp, never)
+    assert r.outcome == Outcome.SUCCESS and _hold_seconds(r) == pytest.approx(2.0, abs=0.05)
+
+
+def test_the_precheck_leaves_the_collision_filters_as_they_were(can_models, grasp):
+    m = can_models[1.0].model
+    contype, conaffinity = m.geom_contype.copy(), m.geom_conaffinity.copy()
+    w = grasp.copy()
+    w[:, 2] = np.linspace(0.3, -0.05, len(w))
+    assert simulate(can_models[1.0], w).outcome == Outcome.COLLIDED
+    assert simulate(can_models[1.0], grasp, TrialConfig(record=False)).success
+    np.testing.assert_array_equal(m.geom_contype, contype)
+    np.testing.assert_array_equal(m.geom_conaffinity, conaffinity)
+
+
+def test_the_sparse_jacobian_gives_the_dense_outcome(can_models, grasp):
+    for cfg in (TrialConfig(jacobian="dense", record=False), TrialConfig(record=False)):
+        r = simulate(can_models[1.0], grasp, cfg)
+        assert r.outcome == Outcome.SUCCESS
+    with pytest.raises(ConfigError, match="jacobian must be one of .*'fast'"):
+        TrialConfig(jacobian="fast")
+
+
 def test_blow_up_is_reported_as_sim_unstable(can_models, grasp):
     def inject(phase, model, data):
         if phase == "lift":

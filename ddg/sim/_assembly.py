@@ -6,6 +6,9 @@ Solver choices (why, in one line each):
 - impratio 10: frictional constraints 10× stiffer than normal ones, so objects do not creep out
   of a firm grasp (MuJoCo's recommendation for manipulation with elliptic cones);
 - Newton solver, 50 iterations: converges in a few iterations on models this small;
+- sparse constraint Jacobian (``TrialConfig.jacobian``, set per trial): MuJoCo's "auto" picks
+  dense below 60 dofs (ours: 32), but each contact row touches few of them; on GM1 grasps of
+  test scenes sparse ran about 1.2× faster at the same outcomes (``benchmarks/bench_sim.py``);
 - no noslip pass: it costs as much as the main solve, and impratio already stops the creep;
 - object geoms get contact priority 1 over the hand's 0, so hand–object contacts use the
   *object's* friction (the scene's randomised, unobservable parameter) and condim 4 (torsional
@@ -174,6 +177,7 @@ def build_model(
     opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
     opt.iterations = 50
     opt.ls_iterations = 20
+    opt.jacobian = mujoco.mjtJacobian.mjJAC_SPARSE
     spec.worldbody.add_geom(
         name="table",
         type=mujoco.mjtGeom.mjGEOM_BOX,

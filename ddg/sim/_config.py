@@ -55,6 +55,7 @@ CAUSES = (
     Cause.SIM_UNSTABLE,
 )
 PHASES = ("approach", "close", "lift", "hold")
+JACOBIANS = ("sparse", "dense", "auto")
 
 
 def _positive(name: str, value: float) -> None:
@@ -76,6 +77,9 @@ class TrialConfig:
 
     timestep: float = 0.002
     """Physics step, s (original simulator: 0.002)."""
+    jacobian: str = "sparse"
+    """MuJoCo's constraint Jacobian: "sparse" (ours, measured faster at the same outcomes),
+    "dense" or "auto" (MuJoCo's default, dense below 60 dofs; the settings before #16)."""
     approach_speed: float = 0.4
     """Wrist speed along the approach path, m/s (ours; rotation counts 0.1 m per rad)."""
     approach_min_duration: float = 0.25
@@ -96,6 +100,21 @@ class TrialConfig:
     """Lift time with a minimum-jerk profile, s (ours; peak accel. 5.8·h/T² ≈ 4 m/s² at 1.2 s)."""
     hold_duration: float = 2.0
     """Hold time at the top, s (original simulator: 2 s)."""
+    hold_rest_exit: bool = True
+    """End the hold early once its outcome is settled: the hand and the object at rest (below
+    ``rest_speed`` / ``rest_angular_speed``, fingers below ``settle_speed``) for ``rest_window``
+    after at least ``hold_min_duration``. The inputs are constant during the hold, so a grasp at
+    rest stays at rest; the fidelity check (``benchmarks/bench_sim.py --fidelity``) measures the
+    outcome agreement with the full 2 s. False: always hold the full ``hold_duration``."""
+    hold_min_duration: float = 0.5
+    """Shortest hold before the rest exit may end it, s (ours)."""
+    rest_window: float = 0.3
+    """How long everything must stay at rest to end the hold, s (ours)."""
+    rest_speed: float = 0.005
+    """Object and wrist speed counted as at rest, m/s (ours: 7.5 mm over the longest remaining
+    1.5 s, against the 10 cm ``drop_distance``)."""
+    rest_angular_speed: float = 0.05
+    """Object and wrist angular speed counted as at rest, rad/s (ours)."""
     control_every: int = 5
     """Physics steps between updates of the mocap pose and joint targets (100 Hz at 0.002 s)."""
     record_every: int = 3
@@ -138,9 +157,12 @@ class TrialConfig:
             "push_angle",
             "drop_distance",
             "max_speed",
+            "rest_window",
+            "rest_speed",
+            "rest_angular_speed",
         ):
             _positive(name, getattr(self, name))
-        for name in ("approach_min_duration", "close_ramp", "hold_duration"):
+        for name in ("approach_min_duration", "close_ramp", "hold_duration", "hold_min_duration"):
             _non_negative(name, getattr(self, name))
         if self.approach_min_duration > self.approach_max_duration:
             raise ConfigError(
@@ -151,6 +173,10 @@ class TrialConfig:
             raise ConfigError(
                 f"TrialConfig.close_ramp must be <= close_duration; got {self.close_ramp} > "
                 f"{self.close_duration}"
+            )
+        if self.jacobian not in JACOBIANS:
+            raise ConfigError(
+                f"TrialConfig.jacobian must be one of {known(JACOBIANS)}; got {self.jacobian!r}"
             )
         if not 0 < self.lifted_fraction <= 1:
             raise ConfigError(

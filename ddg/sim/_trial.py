@@ -34,6 +34,13 @@ _BAD_WARNINGS = np.array(
     ]
 )
 _NAN4 = (float("nan"),) * 4
+_NO_CONTACTS = np.zeros(0, dtype=np.int64)
+_EMPTY_CONTACTS = (np.empty((0, 3)), np.empty((0, 3)), np.empty(0), np.empty(0, dtype=np.int64))
+_JACOBIAN = {
+    "sparse": mujoco.mjtJacobian.mjJAC_SPARSE,
+    "dense": mujoco.mjtJacobian.mjJAC_DENSE,
+    "auto": mujoco.mjtJacobian.mjJAC_AUTO,
+}
 
 
 @dataclass
@@ -118,17 +125,27 @@ class _Runner:
         self.warn_baseline = 0
         ob, hd = sm.object_dof, sm.ids.free_dof_adr
         self._watch_dofs = np.r_[ob : ob + 6, hd : hd + 6]
+        self._watched = np.empty(12)
+        # Views into MjData's memory (stable for its lifetime): no per-tick attribute lookups.
+        self._qvel = self.d.qvel
+        self._warnings = self.d.warning.number
+        self._finger_dofs = np.asarray(sm.ids.dof_adr)
+        self._link_geom = sm.geom_link >= 0
+        self._elliptic = self.m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+        self._rest = (config.rest_speed**2, config.rest_angular_speed**2, config.settle_speed)
 
     def phase_start(self, name: str) -> None:
         if self.hook is not None:
             self.hook(name, self.m, self.d)
 
     def check(self) -> None:
-        d = self.d
-        if d.warning.number[_BAD_WARNINGS].sum() > self.warn_baseline:
+        w = self._warnings
+        if int(w[_BAD_WARNINGS[0]]) + int(w[_BAD_WARNINGS[1]]) + int(w[_BAD_WARNINGS[2]]) > (
+            self.warn_baseline
+        ):
             raise _Unstable
-        v = d.qvel[self._watch_dofs]
-        if not np.all(np.abs(v) < self.cfg.max_speed):  # also catches NaN
+        v = np.take(self._qvel, self._watch_dofs, out=self._watched)
+        if not np.abs(v, out=v).max() < self.cfg.max_speed:  # also catches NaN
             raise _Unstable
 
     def step(self, phase: int) -> None:
@@ -139,50 +156,68 @@ class _Runner:
         if self.rec is not None and self.tick % self.cfg.record_every == 0:
             self.record(phase)
 
+    def at_rest(self) -> bool:
+        """The object, the wrist and the fingers all below the config's rest speeds."""
+        v = self._qvel
+        lin2, ang2, joint = self._rest
+        for a in (self.sm.object_dof, self.ids.free_dof_adr):
+            lin, ang = v[a : a + 3], v[a + 3 : a + 6]
+            if lin @ lin >= lin2 or ang @ ang >= ang2:
+                return False
+        return float(np.abs(v[self._finger_dofs]).max()) < joint
+
     def hand_object_contacts(self) -> np.ndarray:
         """Indices of the current hand–object contacts."""
-        n = self.d.ncon
-        if n == 0:
-            return np.zeros(0, dtype=np.int64)
+        if self.d.ncon == 0:
+            return _NO_CONTACTS
         g = self.d.contact.geom
-        link = self.sm.geom_link
-        obj = self.sm.object_geom_mask
-        hit = (obj[g[:, 0]] & (link[g[:, 1]] >= 0)) | (obj[g[:, 1]] & (link[g[:, 0]] >= 0))
-        return np.flatnonzero(hit)
+        obj, hand = self.sm.object_geom_mask, self._link_geom
+        a, b = g[:, 0], g[:, 1]
+        return np.flatnonzero((obj[a] & hand[b]) | (obj[b] & hand[a]))
 
     def record(self, phase: int) -> None:
-        d, ids = self.d, self.ids
+        d, ids, sm = self.d, self.ids, self.sm
         idx = self.hand_object_contacts()
-        k = len(idx)
-        pos = np.empty((k, 3))
-        normal = np.empty((k, 3))
-        force = np.empty(k)
-        links = np.empty(k, dtype=np.int64)
-        f6 = np.zeros(6)
-        if k:
-            g = d.contact.geom[idx]
-            frame = d.contact.frame[idx]
-            pos[:] = d.contact.pos[idx]
+        if len(idx):
+            c = d.contact
+            g = c.geom[idx]
+            frame = c.frame[idx, :3]
+            pos = c.pos[idx]
             # MuJoCo's normal points from geom1 to geom2; flip it where the object is geom1.
-            obj_first = self.sm.object_geom_mask[g[:, 0]]
-            normal[:] = np.where(obj_first[:, None], -frame[:, :3], frame[:, :3])
-            links[:] = np.where(obj_first, self.sm.geom_link[g[:, 1]], self.sm.geom_link[g[:, 0]])
-            for j, c in enumerate(idx):
-                mujoco.mj_contactForce(self.m, d, int(c), f6)
-                force[j] = f6[0]
-        oq = self.sm.object_qpos
-        fq = ids.free_qpos_adr
+            obj_first = sm.object_geom_mask[g[:, 0]]
+            normal = np.where(obj_first[:, None], -frame, frame)
+            links = sm.geom_link[np.where(obj_first, g[:, 1], g[:, 0])]
+            if self._elliptic:
+                # What mj_contactForce returns for elliptic cones: the contact-frame force is
+                # stored in efc_force, normal component first (none for an inactive contact).
+                adr = c.efc_address[idx]
+                force = np.where(adr >= 0, d.efc_force[np.maximum(adr, 0)], 0.0)
+            else:
+                force = np.empty(len(idx))
+                f6 = np.zeros(6)
+                for j, ci in enumerate(idx):
+                    mujoco.mj_contactForce(self.m, d, int(ci), f6)
+                    force[j] = f6[0]
+        else:
+            pos, normal, force, links = _EMPTY_CONTACTS
+        q, oq, fq = d.qpos, sm.object_qpos, ids.free_qpos_adr
         self.rec.add(
             float(d.time),
             phase,
-            d.qpos[fq : fq + 7].copy(),
-            d.qpos[ids.qpos_adr].copy(),
-            d.qpos[oq : oq + 7].copy(),
+            q[fq : fq + 7].copy(),
+            q[ids.qpos_adr],
+            q[oq : oq + 7].copy(),
             (pos, normal, force, links),
         )
 
     def rel_pose(self):
         return _rel_pose(self.d.xpos, self.d.xmat, self.ids.root_body_id, self.sm.object_body)
+
+    def moved_since(self, ref) -> float:
+        """How far the object moved relative to the wrist since ``ref`` (a rel_pose), m."""
+        xpos, a = self.d.xpos, self.ids.root_body_id
+        offset = self.d.xmat[a].reshape(3, 3).T @ (xpos[self.sm.object_body] - xpos[a])
+        return float(np.linalg.norm(offset - ref[0]))
 
 
 def _precheck(sm: SimModel, w: np.ndarray, cfg: TrialConfig) -> bool:
@@ -197,10 +232,27 @@ def _precheck(sm: SimModel, w: np.ndarray, cfg: TrialConfig) -> bool:
     )
     pos, quat, joints = interpolate_path(w, s, cfg.rotation_length)
     mujoco.mj_resetData(m, d)
-    fq = ids.free_qpos_adr
     table = sm.table_geom
     hand_geoms = ids.geom_ids
     hand_mask = sm.hand_geom_mask
+    # Collide only the hand geoms that touch the table (as their own contype/conaffinity say)
+    # with the table: the object's and the hand's own pairs are not computed at all.
+    contype, conaffinity = m.geom_contype.copy(), m.geom_conaffinity.copy()
+    table_pairs = hand_mask & (
+        ((contype & conaffinity[table]) | (contype[table] & conaffinity)) != 0
+    )
+    try:
+        m.geom_contype[:] = table_pairs
+        m.geom_conaffinity[:] = 0
+        m.geom_conaffinity[table] = 1
+        return _swept_into_table(m, d, ids, pos, quat, joints, table, hand_geoms, hand_mask)
+    finally:
+        m.geom_contype[:] = contype
+        m.geom_conaffinity[:] = conaffinity
+
+
+def _swept_into_table(m, d, ids, pos, quat, joints, table, hand_geoms, hand_mask) -> bool:
+    fq = ids.free_qpos_adr
     for p, q, j in zip(pos, quat, joints, strict=True):
         d.qpos[fq : fq + 3] = p
         d.qpos[fq + 3 : fq + 7] = q
@@ -254,6 +306,7 @@ def simulate(
     sm = resolve_target(target, cfg)
     if abs(sm.model.opt.timestep - cfg.timestep) > 1e-12:
         sm.model.opt.timestep = cfg.timestep
+    sm.model.opt.jacobian = _JACOBIAN[cfg.jacobian]
     waypoints, own_type = _grasp_arrays(grasp)
     if waypoints.ndim == 1:
         waypoints = waypoints[None]  # one waypoint: a grasp with no approach
@@ -357,7 +410,7 @@ def _dynamics(run: _Runner, w: np.ndarray, drift: list[float]) -> tuple[bool, st
     for k in range(n_lift):
         d.mocap_pos[mid, 2] = p_top[2] + heights[k]
         run.step(Phase.LIFT)
-        if run.tick % cfg.record_every == 0 and _drift(ref, run.rel_pose())[0] > drop:
+        if run.tick % cfg.record_every == 0 and run.moved_since(ref) > drop:
             drift[0:2] = _drift(ref, run.rel_pose())
             return pushed, Cause.DROPPED_IN_LIFT
     drift[0:2] = _drift(ref, run.rel_pose())
@@ -371,10 +424,17 @@ def _dynamics(run: _Runner, w: np.ndarray, drift: list[float]) -> tuple[bool, st
     if cfg.open_at_hold:
         d.ctrl[act] = hand.open_config[ids.actuated]
     n_hold = int(round(cfg.hold_duration / cfg.control_dt))
-    for _ in range(n_hold):
+    n_min = int(round(cfg.hold_min_duration / cfg.control_dt))
+    n_rest = max(1, int(round(cfg.rest_window / cfg.control_dt)))
+    rest = 0
+    for k in range(n_hold):
         run.step(Phase.HOLD)
-        if run.tick % cfg.record_every == 0 and _drift(ref, run.rel_pose())[0] > drop:
+        if run.tick % cfg.record_every == 0 and run.moved_since(ref) > drop:
             break
+        if cfg.hold_rest_exit:
+            rest = rest + 1 if run.at_rest() else 0
+            if rest >= n_rest and k + 1 >= n_min:
+                break  # at rest under constant inputs: the rest of the hold cannot differ
     drift[2:4] = _drift(ref, run.rel_pose())
     if d.xpos[sm.object_body, 2] - z_rest < lifted or len(run.hand_object_contacts()) == 0:
         return pushed, Cause.DROPPED_IN_HOLD
