@@ -8,6 +8,10 @@ probability of success. ``preset="lite"`` keeps each structure at 1/8 width and 
 EM-G (``ddg.em.EMG``, ours) takes the same camera-frame grasp vectors but reads the view's object
 cloud from the hand's own frames instead of an image; ``make_ranker`` gives the right ranker
 for any loaded checkpoint.
+
+Training reads a store into memory (``ddg.em._store_source.store_source``, ``emg_samples``) or
+streams it with bounded memory (``StoreStream``, ``emg_stream``); ``train_em`` and ``train_emg``
+take either.
 """
 
 from ddg.em._checkpoint import (
@@ -20,7 +24,7 @@ from ddg.em._checkpoint import (
 )
 from ddg.em._config import ARCHS, GRASP_DIM, N_TYPES, N_WAYPOINTS, PRESETS, EMConfig, InputNorm
 from ddg.em._emg import EMG, EMGConfig, EMGInput, EMGRanker, EMGView, emg_view
-from ddg.em._emg_train import EMGSamples, emg_samples, train_emg
+from ddg.em._emg_train import EMGSamples, emg_samples, emg_stream, train_emg
 from ddg.em._inputs import (
     grasp_vector,
     image_tensor,
@@ -33,6 +37,7 @@ from ddg.em._ranker import EMRanker, ViewFeatures
 from ddg.em._sampling import BALANCE_MODES, SamplingPolicy
 from ddg.em._shipped import CHECKPOINT_SUFFIXES, SHIPPED_DIR, find_checkpoints, shipped_checkpoint
 from ddg.em._sources import OUTCOMES, ArraySource, SampleTags, as_source
+from ddg.em._stream import EpochPlan, StoreStream, StreamBatch
 from ddg.em._synthetic import synthetic_source
 from ddg.em._train import EpochRecord, TrainResult, fit_input_norm, train_em
 
@@ -54,6 +59,7 @@ __all__ = [
     "EMGRanker",
     "EMGSamples",
     "EMGView",
+    "EpochPlan",
     "GRASP_DIM",
     "N_TYPES",
     "N_WAYPOINTS",
@@ -67,11 +73,14 @@ __all__ = [
     "InputNorm",
     "SampleTags",
     "SamplingPolicy",
+    "StoreStream",
+    "StreamBatch",
     "TrainResult",
     "ViewFeatures",
     "as_source",
     "build_model",
     "emg_samples",
+    "emg_stream",
     "emg_view",
     "make_ranker",
     "train_emg",

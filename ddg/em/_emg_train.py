@@ -1,4 +1,4 @@
-"""Training EM-G on a store: features computed once per (grasp, view), then the MLP.
+"""Training EM-G on a store: features per (grasp, view), computed once or streamed; the MLP.
 
 Samples come from the store's kept views and their clouds (``ddg generate`` stores both). Each
 grasp of a training scene is paired with up to ``max_views`` kept views of its scene, seeded
@@ -8,6 +8,15 @@ the data set does. Features (:meth:`EMG.features`) are deterministic in the gras
 so they are computed once, one scene at a time, and kept as float16; only the MLP trains. The
 class balance and the colliding-grasp handling are the paper's (``SamplingPolicy``), drawn anew
 each epoch; early stopping on the class-balanced validation loss, as ``train_em``.
+
+At scale the features do not fit (2.4 KB a pair: 0.9 GB for 361,800 pairs, 34 GB for the paper's
+2.4M grasps at 6 views): :func:`emg_stream` gives a :class:`~ddg.em.StoreStream` whose blocks
+are encoded by :class:`EMGFeatures` (the per-view caches once per block, then the features of
+its grasps in one batch) while training, and ``train_emg`` takes it in place of ``EMGSamples``.
+The pairs are the same (the per-scene view choice is this module's draw from the same seed),
+the balancing is the policy's per grasp (see ``ddg.em._stream``) and the features are kept in
+float32 rather than rounded to float16. The price is time: every epoch recomputes the features
+of the pairs it draws (~1.6 ms a pair on two cores) where the in-memory path computes them once.
 """
 
 from __future__ import annotations
@@ -25,9 +34,10 @@ import torch.nn.functional as F
 from ddg.em._emg import EMG, EMGInput, emg_view
 from ddg.em._sampling import SamplingPolicy
 from ddg.em._sources import SampleTags
+from ddg.em._stream import BlockInput, StoreStream
 from ddg.errors import ConfigError, DatasetError
 
-__all__ = ["EMGSamples", "emg_samples", "train_emg"]
+__all__ = ["EMGFeatures", "EMGSamples", "emg_samples", "emg_stream", "train_emg"]
 
 
 @dataclass(eq=False)
@@ -117,6 +127,44 @@ def emg_samples(
                       np.asarray(sids, str))  # fmt: skip
 
 
+class EMGFeatures:
+    """A :class:`StoreStream` block encoder: EM-G's features of a block's grasps (no shared
+    tensor), from the view's stored cloud. Features do not depend on the MLP's weights, so
+    they are computed without gradients whatever the model's mode."""
+
+    view_input = "cloud"
+
+    def __init__(self, model: EMG) -> None:
+        self.model = model
+
+    def encode(self, block: BlockInput) -> tuple[None, torch.Tensor]:
+        from ddg.em._inputs import grasp_vector
+
+        v, c = block.view, self.model.config
+        ev = emg_view(EMGInput(block.cloud, v.T_world_cam, v.intrinsics), c)
+        g = grasp_vector(block.waypoints, block.grasp_types, c.n_types)
+        with torch.no_grad():
+            return None, self.model.features(ev, torch.as_tensor(g, dtype=torch.float32))
+
+
+def emg_stream(
+    model: EMG,
+    root: str | os.PathLike,
+    where: str | None,
+    pairing: str = "all",
+    max_views: int = 6,
+    seed: int = 0,
+    open_blocks: int = 64,
+) -> StoreStream:
+    """The pairs of :func:`emg_samples` as a :class:`StoreStream` whose features are computed
+    block by block while training (memory set by ``open_blocks``, not by the store)."""
+    if pairing not in ("paired", "all"):
+        raise ConfigError(f"unknown pairing {pairing!r}; known: paired, all")
+    return StoreStream(root, where, views=pairing,
+                       max_views=max_views if pairing == "all" else None,
+                       open_blocks=open_blocks, seed=seed, encoder=EMGFeatures(model))  # fmt: skip
+
+
 @dataclass
 class EMGTrainResult:
     """The best-validation model, its per-epoch history and the metrics of that epoch."""
@@ -136,10 +184,54 @@ def _balanced_loss(logits: torch.Tensor, y: torch.Tensor) -> float:
     return float(sum(parts) / len(parts))
 
 
+def _train_batches(train, policy: SamplingPolicy, rng, batch_size: int, seed: int, epoch: int):
+    """(features, labels) batches of one epoch: a stream's plan, or rows of precomputed ones."""
+    if isinstance(train, StoreStream):
+        plan = train.plan(policy, rng)
+        mix = np.random.default_rng([seed, epoch])
+        for b in train.batches(plan, batch_size, mix):
+            yield b.rows, b.label
+        return
+    X = torch.from_numpy(train.features)
+    y = torch.from_numpy(train.tags.label.astype(np.int64))
+    pool = policy.train_indices(train.tags, rng)
+    pool = pool[rng.permutation(len(pool))]
+    for s in range(0, len(pool), batch_size):
+        b = torch.from_numpy(pool[s : s + batch_size])
+        yield X[b].float(), y[b]
+
+
+def _fit_batches(model: EMG, opt: torch.optim.Optimizer, batches) -> tuple[float, int]:
+    """One pass of Adam steps of the MLP over ``(features, labels)`` batches; returns the
+    summed loss and the number of samples."""
+    model.train()
+    total, n = 0.0, 0
+    for X, y in batches:
+        loss = F.cross_entropy(model.head(X), y)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        total, n = total + loss.item() * len(y), n + len(y)
+    return total, n
+
+
+@torch.no_grad()
+def _val_logits(model: EMG, val, policy: SamplingPolicy) -> tuple[torch.Tensor, torch.Tensor]:
+    if isinstance(val, StoreStream):
+        plan = val.plan(policy, train=False)
+        parts = [(model.head(b.rows), b.label) for b in val.batches(plan, 4096)]
+        return torch.cat([p[0] for p in parts]), torch.cat([p[1] for p in parts])
+    vrows = policy.val_indices(val.tags)
+    Xv = torch.from_numpy(val.features[vrows].astype(np.float32))
+    yv = torch.from_numpy(val.tags.label[vrows].astype(np.int64))
+    lv = torch.cat([model.head(Xv[s : s + 4096]) for s in range(0, len(Xv), 4096)])
+    return lv, yv
+
+
 def train_emg(
     model: EMG,
-    train: EMGSamples,
-    val: EMGSamples,
+    train: EMGSamples | StoreStream,
+    val: EMGSamples | StoreStream,
     epochs: int = 30,
     batch_size: int = 256,
     lr: float = 1e-3,
@@ -149,42 +241,30 @@ def train_emg(
     seed: int = 0,
     progress: bool = True,
 ) -> EMGTrainResult:
-    """Train EM-G's MLP with Adam on precomputed features; returns the best-val-loss model.
+    """Train EM-G's MLP with Adam; returns the best-val-loss model.
 
-    Adam (lr 1e-3, weight decay 1e-4) is our choice for this small MLP; the balancing of each
-    epoch's rows is the paper's (``SamplingPolicy``), early stopping on the class-balanced
-    validation loss (as ``train_em``, see there for why).
+    ``train`` / ``val``: precomputed :class:`EMGSamples`, or streams (:func:`emg_stream`) whose
+    features are computed while training. Adam (lr 1e-3, weight decay 1e-4) is our choice for
+    this small MLP; the balancing of each epoch's rows is the paper's (``SamplingPolicy``),
+    early stopping on the class-balanced validation loss (as ``train_em``, see there for why).
     """
     if epochs < 1 or batch_size < 1 or lr <= 0 or patience < 1:
-        raise ConfigError("epochs, batch_size, lr and patience must be positive")
+        raise ConfigError(
+            f"epochs {epochs}, batch_size {batch_size}, lr {lr} and patience {patience} must "
+            "all be positive"
+        )
     policy = policy or SamplingPolicy()
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    X = torch.from_numpy(train.features)
-    y = torch.from_numpy(train.tags.label.astype(np.int64))
-    vrows = policy.val_indices(val.tags)
-    Xv = torch.from_numpy(val.features[vrows].astype(np.float32))
-    yv = torch.from_numpy(val.tags.label[vrows].astype(np.int64))
     opt = torch.optim.Adam(model.mlp.parameters(), lr=lr, weight_decay=weight_decay)
     result = EMGTrainResult(model)
     best, best_state, waited = math.inf, None, 0
     for epoch in range(1, epochs + 1):
         t0 = time.perf_counter()
-        pool = policy.train_indices(train.tags, rng)
-        pool = pool[rng.permutation(len(pool))]
-        model.train()
-        total, n = 0.0, 0
-        for s in range(0, len(pool), batch_size):
-            b = torch.from_numpy(pool[s : s + batch_size])
-            logits = model.head(X[b].float())
-            loss = F.cross_entropy(logits, y[b])
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            total, n = total + loss.item() * len(b), n + len(b)
+        total, n = _fit_batches(model, opt, _train_batches(train, policy, rng, batch_size, seed,
+                                                          epoch))  # fmt: skip
         model.eval()
-        with torch.no_grad():
-            lv = torch.cat([model.head(Xv[s : s + 4096]) for s in range(0, len(Xv), 4096)])
+        lv, yv = _val_logits(model, val, policy)
         vloss = _balanced_loss(lv, yv)
         acc = float(((lv.argmax(1) == yv).float()).mean())
         rec = {"epoch": epoch, "train_loss": total / max(n, 1), "val_loss_balanced": vloss,

@@ -10,6 +10,9 @@ way. Images are made once per view and shared by every grasp paired with it.
 does not depend on the camera, so each (grasp, view) pair is a sample, with the grasp's world
 trajectory expressed in that view's camera frame as the store writes ``traj_cam``, up to 20×
 the pairs of the stored pairing. The stored pairing stays the default: it is the paper's data set.
+
+Everything is read up front (about 0.6 MB per view image); for stores that do not fit in memory,
+:class:`ddg.em.StoreStream` gives the same samples read while training.
 """
 
 from __future__ import annotations

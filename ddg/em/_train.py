@@ -1,4 +1,9 @@
-"""train_em: cross-entropy, SGD with momentum, lr halved every 5 epochs, early stopping."""
+"""train_em: cross-entropy, SGD with momentum, lr halved every 5 epochs, early stopping.
+
+Sources are in memory (``ArraySource``, any indexable of samples: a DataLoader over the
+policy's rows of each epoch) or a :class:`~ddg.em.StoreStream` (the store read while training,
+bounded memory: each epoch is the stream's plan, batches come from its interleaved blocks).
+"""
 
 from __future__ import annotations
 
@@ -19,6 +24,7 @@ from ddg.em._config import EMConfig, InputNorm
 from ddg.em._models import EvaluativeModel, build_model
 from ddg.em._sampling import SamplingPolicy
 from ddg.em._sources import ArraySource, as_source
+from ddg.em._stream import StoreStream
 from ddg.errors import ConfigError
 
 __all__ = ["EpochRecord", "TrainResult", "fit_input_norm", "train_em"]
@@ -81,9 +87,23 @@ def _collate(batch):
     )
 
 
-def fit_input_norm(source, rows: np.ndarray, max_samples: int = 4096, seed: int = 0) -> InputNorm:
+def fit_input_norm(
+    source,
+    rows: np.ndarray | None,
+    max_samples: int = 4096,
+    seed: int = 0,
+    policy: SamplingPolicy | None = None,
+) -> InputNorm:
     """Per-channel image and per-feature grasp mean/std over ``rows`` of a source (at most
-    ``max_samples`` of them). Constant features get std 1 so they pass unchanged."""
+    ``max_samples`` of them). Constant features get std 1 so they pass unchanged.
+
+    A :class:`StoreStream` takes no ``rows``: its statistics come from a seeded balanced draw
+    of ``policy`` (:meth:`StoreStream.image_stats`: up to 256 views, one read at a time)."""
+    if isinstance(source, StoreStream):
+        i_mean, i_std, grasps = source.image_stats(policy, max_samples, seed)
+        return _norm(i_mean, i_std.clamp_min(1e-6), grasps.double())
+    if rows is None:
+        raise ConfigError(f"fit_input_norm of a {type(source).__name__} needs its rows")
     rows = np.unique(rows)
     if len(rows) > max_samples:
         rows = np.random.default_rng(seed).choice(rows, max_samples, replace=False)
@@ -95,15 +115,30 @@ def fit_input_norm(source, rows: np.ndarray, max_samples: int = 4096, seed: int 
         imgs = torch.stack([torch.as_tensor(it[0], dtype=torch.float32) for it in items])
         grasps = torch.stack([torch.as_tensor(it[1], dtype=torch.float32) for it in items])
     imgs, grasps = imgs.double(), grasps.double()
+    i_std = imgs.std(dim=(0, 2, 3), unbiased=False).clamp_min(1e-6)
+    return _norm(imgs.mean(dim=(0, 2, 3)), i_std, grasps)
+
+
+def _norm(i_mean: torch.Tensor, i_std: torch.Tensor, grasps: torch.Tensor) -> InputNorm:
     gs = grasps.std(0, unbiased=False)
     gs = torch.where(gs < 1e-6, torch.ones_like(gs), gs)
-    i_std = imgs.std(dim=(0, 2, 3), unbiased=False).clamp_min(1e-6)
     return InputNorm(
-        tuple(imgs.mean(dim=(0, 2, 3)).tolist()),
-        tuple(i_std.tolist()),
-        tuple(grasps.mean(0).tolist()),
+        tuple(i_mean.tolist()), tuple(i_std.tolist()), tuple(grasps.mean(0).tolist()),
         tuple(gs.tolist()),
-    )
+    )  # fmt: skip
+
+
+class _StreamLoader:
+    """A stream plan's batches as (image, grasp, label) triples; iterable again (validation
+    reads the same plan every epoch, in order)."""
+
+    def __init__(self, stream, plan, batch_size, rng, rank, world) -> None:
+        self.stream, self.plan, self.batch_size = stream, plan, batch_size
+        self.rng, self.rank, self.world = rng, rank, world
+
+    def __iter__(self):
+        for b in self.stream.batches(self.plan, self.batch_size, self.rng, self.rank, self.world):
+            yield b.shared, b.rows, b.label
 
 
 def _dist():
@@ -184,7 +219,8 @@ def train_em(
         config: architecture; its ``norm`` is replaced by one fitted on the training rows
             unless ``fit_norm`` is False.
         train_source, val_source: ArraySource, or any indexable of ``(image (3, H, W) float32,
-            grasp (G,) float32, label int64[, meta dict with "outcome" and "gm"])``.
+            grasp (G,) float32, label int64[, meta dict with "outcome" and "gm"])``, or a
+            :class:`StoreStream` (read while training; ``num_workers`` does not apply to it).
         epochs: maximum epochs; ``patience`` epochs without a lower validation loss stop early.
         lr, momentum, lr_halve_every: SGD from lr 0.01, halved every 5 epochs (the paper's
             "GD optimiser"; momentum 0.9 is our choice, 0 gives plain gradient descent).
@@ -210,16 +246,29 @@ def train_em(
             f"and patience {patience} must all be positive"
         )
     policy = policy or SamplingPolicy()
-    train_source, val_source = as_source(train_source), as_source(val_source)
+    streamed = isinstance(train_source, StoreStream)
+    train_source = train_source if streamed else as_source(train_source)
+    if not isinstance(val_source, StoreStream):
+        val_source = as_source(val_source)
     rng = np.random.default_rng(seed)
-    val_rows = policy.val_indices(val_source.tags)
-    pool = policy.train_indices(train_source.tags, np.random.default_rng(seed))
-    if not len(pool) or not len(val_rows):
+    if isinstance(val_source, StoreStream):
+        val_plan = val_source.plan(policy, train=False)
+        n_val = val_plan.n_pairs
+    else:
+        val_rows = policy.val_indices(val_source.tags)
+        n_val = len(val_rows)
+    pool = None
+    if streamed:
+        n_pool = train_source.plan(policy, np.random.default_rng(seed)).n_pairs
+    else:
+        pool = policy.train_indices(train_source.tags, np.random.default_rng(seed))
+        n_pool = len(pool)
+    if not n_pool or not n_val:
         raise ConfigError(
-            f"the sampling policy leaves {len(pool)} training and {len(val_rows)} validation rows"
+            f"the sampling policy leaves {n_pool} training and {n_val} validation rows"
         )
     if fit_norm:
-        config = config.with_norm(fit_input_norm(train_source, pool, seed=seed))
+        config = config.with_norm(fit_input_norm(train_source, pool, seed=seed, policy=policy))
     if model is None and backbone_weights is None and config.frozen_image_layers:
         log.info("no backbone weights: training all image layers (freezing only pre-trained ones)")
         config = dataclasses.replace(config, frozen_image_layers=0)
@@ -236,25 +285,35 @@ def train_em(
     params = [p for p in model.parameters() if p.requires_grad]
     opt = torch.optim.SGD(params, lr=lr, momentum=momentum, weight_decay=weight_decay)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=lr_halve_every, gamma=0.5)
-    val_loader = DataLoader(
-        Subset(val_source, val_rows[rank::world].tolist()),
-        batch_size,
-        collate_fn=_collate,
-        num_workers=num_workers,
-    )
-    result = TrainResult(model, config)
-    best, best_state, waited = math.inf, None, 0
-    for epoch in range(epochs):
-        rows = policy.train_indices(train_source.tags, rng)[rank::world]
-        loader = DataLoader(
-            Subset(train_source, rows.tolist()),
+    if isinstance(val_source, StoreStream):
+        val_loader = _StreamLoader(val_source, val_plan, batch_size, None, rank, world)
+    else:
+        val_loader = DataLoader(
+            Subset(val_source, val_rows[rank::world].tolist()),
             batch_size,
             collate_fn=_collate,
             num_workers=num_workers,
         )
+    result = TrainResult(model, config)
+    best, best_state, waited = math.inf, None, 0
+    for epoch in range(epochs):
+        if streamed:  # the plan is every rank's (shared rng); the interleaving is the rank's own
+            plan = train_source.plan(policy, rng)
+            n_rows = plan.rank_pairs(rank, world)
+            mix = np.random.default_rng([seed, epoch, rank])
+            loader = _StreamLoader(train_source, plan, batch_size, mix, rank, world)
+        else:
+            rows = policy.train_indices(train_source.tags, rng)[rank::world]
+            n_rows = len(rows)
+            loader = DataLoader(
+                Subset(train_source, rows.tolist()),
+                batch_size,
+                collate_fn=_collate,
+                num_workers=num_workers,
+            )
         cur_lr = opt.param_groups[0]["lr"]
         bar = tqdm(
-            total=len(rows),
+            total=n_rows,
             desc=f"epoch {epoch + 1}/{epochs}",
             disable=not progress or rank != 0,
             leave=False,
@@ -267,7 +326,7 @@ def train_em(
         v_stop = vb if balanced_val else vl
         sched.step()
         rec = EpochRecord(
-            epoch, cur_lr, tl, ta, vl, va, tuple(int(c) for c in conf), len(rows) * world, vb
+            epoch, cur_lr, tl, ta, vl, va, tuple(int(c) for c in conf), n_rows * world, vb
         )
         result.history.append(rec)
         if rank == 0:
