@@ -43,6 +43,10 @@ class TrainEm:
     """L2 penalty (default: em1-em3 0, the paper states none; emg 1e-4)."""
     max_views: int = 6
     """emg with --views all: kept views each training grasp is paired with."""
+    stream: bool = False
+    """Read the store while training (bounded memory: 64 (scene, view) blocks at a time,
+    shuffled across shards; ddg.em.StoreStream) instead of loading every view's image (em1-em3)
+    or every pair's features (emg) first. Use it for stores that do not fit in memory."""
     patience: int = 5
     """Epochs without a lower validation loss before training stops."""
     backbone_weights: Path | None = None
@@ -63,8 +67,14 @@ class TrainEm:
         if self.arch == "emg":
             return self._run_emg()
         val_root = self.val_data or self.data
-        train = store_source(self.data, self.train_where, views=self.views)
-        val = store_source(val_root, self.val_where)
+        if self.stream:
+            from ddg.em import StoreStream
+
+            train = StoreStream(self.data, self.train_where, views=self.views, seed=self.seed)
+            val = StoreStream(val_root, self.val_where)
+        else:
+            train = store_source(self.data, self.train_where, views=self.views)
+            val = store_source(val_root, self.val_where)
         config = EMConfig.for_hand(load_hand(self.hand), arch=self.arch, preset=self.preset)
         result = train_em(
             config,
@@ -95,6 +105,7 @@ class TrainEm:
                 "where": self.train_where,
                 "rows": n_train,
                 "views": self.views,
+                "stream": self.stream,
                 **train,
             },  # fmt: skip
             "val": {"data": str(val_root), "where": self.val_where, "rows": n_val},
@@ -110,15 +121,20 @@ class TrainEm:
         return 0
 
     def _run_emg(self) -> int:
-        from ddg.em import EMG, EMGConfig, emg_samples, save_checkpoint, train_emg
+        from ddg.em import EMG, EMGConfig, emg_samples, emg_stream, save_checkpoint, train_emg
         from ddg.hands import load_hand
 
         val_root = self.val_data or self.data
         model = EMG(EMGConfig.for_hand(load_hand(self.hand)))
         progress = not self.json
-        train = emg_samples(model, self.data, self.train_where, self.views, self.max_views,
-                            self.seed, progress)  # fmt: skip
-        val = emg_samples(model, val_root, self.val_where, "paired", progress=progress)
+        if self.stream:
+            train = emg_stream(model, self.data, self.train_where, self.views, self.max_views,
+                               self.seed)  # fmt: skip
+            val = emg_stream(model, val_root, self.val_where, "paired")
+        else:
+            train = emg_samples(model, self.data, self.train_where, self.views, self.max_views,
+                                self.seed, progress)  # fmt: skip
+            val = emg_samples(model, val_root, self.val_where, "paired", progress=progress)
         result = train_emg(model, train, val, epochs=self.epochs, batch_size=self.batch_size,
                            lr=1e-3 if self.lr is None else self.lr,
                            weight_decay=1e-4 if self.weight_decay is None else self.weight_decay,
