@@ -144,7 +144,8 @@ def test_compact_merges_shards_atomically_and_keeps_every_row(tmp_path):
     w.write_batch(*synthetic_batch(100, 3, mean_grasps=10))
     w.close()
     before = sorted(Dataset.open(root).grasps(columns=["grasp_id"]).column(0).to_pylist())
-    assert compact(root) == {"before": 6, "after": 1}
+    out = compact(root)
+    assert (out["before"], out["after"], out["arrays_before"], out["arrays_after"]) == (6, 1, 6, 1)
     ds = Dataset.open(root)
     assert sorted(ds.grasps(columns=["grasp_id"]).column(0).to_pylist()) == before
     assert len(os.listdir(root / "index" / "grasps")) == 1

@@ -26,10 +26,18 @@ from zarr.codecs import BloscCodec
 from ddg.errors import DatasetError
 from ddg.sim import TrialRecording
 
-__all__ = ["ShardArrays", "pack_recordings", "write_shard_arrays"]
+__all__ = [
+    "CHUNK_ROWS",
+    "CODEC",
+    "ShardArrays",
+    "array_kind",
+    "pack_recordings",
+    "write_shard_arrays",
+]
 
 _CODEC = BloscCodec(cname="zstd", clevel=1, shuffle="shuffle")
 _CHUNK_ROWS = {"traj": 256, "view": 1, "points": 65536, "frames": 8192, "contacts": 16384}
+CODEC, CHUNK_ROWS = _CODEC, _CHUNK_ROWS
 
 _FRAME_FIELDS = ("time", "phase", "wrist", "joints", "object_pose")
 _CONTACT_FIELDS = ("contact_pos", "contact_normal", "contact_force", "contact_link")
@@ -76,6 +84,27 @@ def pack_recordings(
     return out, spans
 
 
+def array_kind(name: str) -> str:
+    """Which axis-0 family an array belongs to: ``traj`` (one row per grasp), ``view`` (per
+    kept view), ``offsets`` (``cloud_offsets``, V + 1), ``points``, ``frames`` or ``contacts``
+    (ragged recordings); rows of one family line up across a group's arrays."""
+    if name.startswith("traj_"):
+        return "traj"
+    if name in ("depth", "em"):
+        return "view"
+    if name == "cloud_offsets":
+        return "offsets"
+    if name == "cloud_points":
+        return "points"
+    if name.startswith("rec_contact_") and name != "rec_contact_count":
+        return "contacts"
+    if name.startswith("rec_"):
+        return "frames"
+    raise DatasetError(
+        f"unknown array {name!r}; known: traj_*, depth, em, cloud_points, cloud_offsets, rec_*"
+    )
+
+
 def _put(group: zarr.Group, name: str, data: np.ndarray, kind: str) -> None:
     rows = max(1, min(_CHUNK_ROWS[kind], len(data)))
     arr = group.create_array(
@@ -93,19 +122,11 @@ def write_shard_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
     """Write one shard's arrays (names of the module docstring) into a new zarr group."""
     group = zarr.open_group(store=str(path), mode="w", zarr_format=3)
     for name, data in arrays.items():
-        if name.startswith("traj_"):
-            kind = "traj"
-        elif name in ("depth", "em"):
-            kind = "view"
-        elif name == "cloud_points":
-            kind = "points"
-        elif name.startswith("rec_contact_") and name != "rec_contact_count":
-            kind = "contacts"
-        elif name.startswith("rec_"):
-            kind = "frames"
-        else:
-            kind = "points"
-        _put(group, name, np.ascontiguousarray(data), kind)
+        try:
+            kind = array_kind(name)
+        except DatasetError:
+            kind = "points"  # an extra array of an importer: stored, not merged by compact
+        _put(group, name, np.ascontiguousarray(data), "points" if kind == "offsets" else kind)
 
 
 class ShardArrays:
@@ -139,9 +160,7 @@ class ShardArrays:
         arr = self._array(name)
         return None if arr is None else np.asarray(arr[start:stop])
 
-    def recordings(
-        self, spans: list[tuple[int, int, int, int]]
-    ) -> list[TrialRecording | None]:
+    def recordings(self, spans: list[tuple[int, int, int, int]]) -> list[TrialRecording | None]:
         """The recordings of many grasps (one span each, as :meth:`recording`), reading each
         array once over the rows they cover (a scene's trials sit next to each other), not
         once per grasp: ``ddg record`` of a 100-trial scene read 1,300 slices before."""

@@ -10,6 +10,8 @@ On-disk layout (format version 1)::
                                      shard's commit marker
       index/grasps/<shard>.parquet   one row per grasp (GRASPS_SCHEMA), sorted by grasp_id
       index/merged/<m-…>.json    the shards a merged shard replaced (``compact``)
+      index/retired/<m-…>.json   the array groups a merged array group replaced, and when
+                                 the index stopped pointing at them (pruned only on request)
       arrays/<shard>.zarr/       zarr v3 group: traj_world, traj_cam (G, 10, 27) float32;
                                  depth (V, 224, 224) uint16 DDG-encoded; em (V, 224, 224, 3)
                                  float16 (optional); cloud_points + cloud_offsets (ragged);
@@ -17,8 +19,10 @@ On-disk layout (format version 1)::
       objects/<id>/              mesh + convex parts of non-library objects (library objects
                                  are regenerated from ``ddg.objects`` by id)
 
-Shard names: ``s-<hash>`` one scene, ``b-<hash>`` a bulk batch, ``m-<hash>`` a merge. Index rows
-point at arrays through ``array_shard`` / ``array_row`` (grasps) and ``view_row`` (scenes).
+Shard names: ``s-<hash>`` one scene, ``b-<hash>`` a bulk batch, ``m-<hash>`` a merge (an
+``arrays/m-*.zarr`` holds thousands of scenes, its arrays zarr-sharded: few files, small
+chunks). Index rows point at arrays through ``array_shard`` / ``array_row`` (grasps) and
+``view_row`` (scenes).
 """
 
 from __future__ import annotations
@@ -135,10 +139,12 @@ class Dataset:
     def has_scene(self, scene_id: str) -> bool:
         return self.count_scenes(f"scene_id = '{scene_id.replace(chr(39), chr(39) * 2)}'") > 0
 
-    def compact(self, target_rows: int = 1_000_000) -> dict:
-        """Merge small index shards (see :func:`ddg.data.compact`); needs mode ``"a"``."""
+    def compact(self, target_rows: int = 1_000_000, **kwargs) -> dict:
+        """Merge small index shards and array groups (keyword arguments and protocol:
+        :func:`ddg.data.compact`); needs mode ``"a"``. Array handles opened before stay
+        valid: the groups they read are kept until an explicit prune."""
         self.writer  # noqa: B018 - raises on a read-only store
-        return _compact(self.root, target_rows)
+        return _compact(self.root, target_rows, **kwargs)
 
     # -- index queries -----------------------------------------------------------------------
 

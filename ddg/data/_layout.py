@@ -5,6 +5,13 @@ rename is the last step of a write, so a crash at any moment leaves either the w
 files that readers ignore (temporaries, a grasps file without its scenes file, arrays nobody
 references). A merged shard (``compact``) lists the shards it replaces in
 ``index/merged/<name>.json``; once it is committed those members are invisible to readers.
+
+Array compaction copies many array groups into one ``arrays/m-<hash>.zarr`` and names them in
+``index/retired/<m-hash>.json`` (``retired_at`` null until the index points at the merged
+group, then the time it did). Retired groups are never removed as orphans — a reader that
+listed the index before the swap may still read them — only by ``compact(prune_older_than=)``.
+While ``index/.compact.lock`` is held no ``m-*`` array entry is an orphan either: one being
+written or awaiting its index swap is unreferenced by design.
 """
 
 from __future__ import annotations
@@ -123,6 +130,14 @@ class Layout:
         return self.root / "index" / "merged"
 
     @property
+    def retired_dir(self) -> Path:
+        return self.root / "index" / "retired"
+
+    @property
+    def compact_lock(self) -> Path:
+        return self.root / "index" / ".compact.lock"
+
+    @property
     def arrays_dir(self) -> Path:
         return self.root / "arrays"
 
@@ -145,6 +160,30 @@ class Layout:
 
     def array_group(self, shard: str) -> Path:
         return self.arrays_dir / f"{shard}.zarr"
+
+    def retired_file(self, merged: str) -> Path:
+        return self.retired_dir / f"{merged}.json"
+
+    def retired(self) -> dict[str, dict]:
+        """merged array group → its manifest {"members": [...], "retired_at": float | None}."""
+        out: dict[str, dict] = {}
+        try:
+            names = sorted(os.listdir(self.retired_dir))
+        except FileNotFoundError:
+            return out
+        for n in names:
+            if not n.endswith(".json") or _TMP in n:
+                continue
+            path = self.retired_dir / n
+            try:
+                m = json.loads(path.read_text())
+                out[n[: -len(".json")]] = {
+                    "members": list(m["members"]),
+                    "retired_at": m.get("retired_at"),
+                }
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                raise DatasetError(f"retired-arrays manifest {path} is malformed: {exc}") from exc
+        return out
 
     def _stems(self, folder: Path) -> set[str]:
         try:
@@ -199,9 +238,16 @@ class Layout:
                 ):
                     out.append(p)
         if self.arrays_dir.is_dir():
+            retired = self.retired()
+            keep = set(referenced_arrays) | set(retired)
+            for m in retired.values():
+                keep.update(m["members"])
+            compacting = self.compact_lock.exists()
             for p in self.arrays_dir.iterdir():
-                if p.name.split(".", 1)[0] not in referenced_arrays:
-                    out.append(p)
+                stem = p.name.split(".", 1)[0]
+                if stem in keep or (compacting and stem.startswith("m-")):
+                    continue
+                out.append(p)
         return [p for p in out if old(p)]
 
 
