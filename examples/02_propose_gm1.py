@@ -1,6 +1,7 @@
 """02 — Propose grasps with GM1, for a library scene and for a mesh of your own.
 
-Learns GM1 from the ten shipped demonstrations (one grasp model per grasp type), then proposes
+Takes GM1 learned from the ten shipped demonstrations (one grasp model per grasp type; learned
+once and cached on disk by `ddg.gm.default_gm1`), then proposes
 ranked grasps from a single view's cloud: first for one view of a library scene, then for a user
 mesh standing upright at the world origin (by default a box written to ``OUT/box.stl``). It
 prints the ten most likely grasps of each with their type and likelihood, and saves each set of
@@ -17,8 +18,7 @@ import trimesh
 import tyro
 
 from ddg.capture import capture_scene
-from ddg.gm import GM1, GRASP_TYPES, GM1Params, Proposals, learn_grasp_model
-from ddg.gm.demos import load_demonstrations
+from ddg.gm import GM1, GRASP_TYPES, GM1Params, Proposals, default_gm1
 from ddg.objects import ObjectModel, load_user_mesh, make_object
 from ddg.scene import Scene, parse_scene_id, scene_from_id
 
@@ -71,9 +71,8 @@ def main(
         steps: Hill-climbing steps of the search (GM1's 50; fewer is faster).
         seed: Seed of the search; the same seed gives the same grasps.
     """
-    # About a second per demonstration; `ddg propose` caches the learned models on disk.
-    models = [learn_grasp_model(d) for d in load_demonstrations("dlr2")]
-    gm = GM1(models, GM1Params(n_candidates=n_candidates, n_steps=steps))
+    # Learned from the shipped demonstrations once (about 10 s), then read from the disk cache.
+    gm = default_gm1("dlr2", GM1Params(n_candidates=n_candidates, n_steps=steps))  # cached
     out.mkdir(parents=True, exist_ok=True)
 
     library = scene_from_id(scene)

@@ -22,8 +22,7 @@ import tyro
 
 from ddg.capture import CapturedView, capture_scene
 from ddg.em import EMGInput, load_checkpoint, make_ranker, shipped_checkpoint, to_camera_frame
-from ddg.gm import GM1, GRASP_TYPES, GM1Params, learn_grasp_model
-from ddg.gm.demos import load_demonstrations
+from ddg.gm import GRASP_TYPES, GM1Params, default_gm1
 from ddg.objects import make_object
 from ddg.scene import parse_scene_id, scene_from_id
 from ddg.sensing import ddg_depth_png, em_image_from_ddg
@@ -58,9 +57,8 @@ def main(
         steps: Hill-climbing steps of GM1's search (GM1's 50; fewer is faster).
         seed: Seed of GM1's search.
     """
-    # About a second per demonstration; `ddg propose` caches the learned models on disk.
-    models = [learn_grasp_model(d) for d in load_demonstrations("dlr2")]
-    gm = GM1(models, GM1Params(n_candidates=n_candidates, n_steps=steps))
+    # Learned from the shipped demonstrations once (about 10 s), then read from the disk cache.
+    gm = default_gm1("dlr2", GM1Params(n_candidates=n_candidates, n_steps=steps))  # cached
     model, config, _ = load_checkpoint(em or shipped_checkpoint(), hand="dlr2")
     ranker = make_ranker(model, config)
 

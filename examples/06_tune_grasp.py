@@ -30,8 +30,7 @@ from ddg.em import (
     to_camera_frame,
     to_world_frame,
 )
-from ddg.gm import GM1, GRASP_TYPES, GM1Params, learn_grasp_model
-from ddg.gm.demos import load_demonstrations
+from ddg.gm import GRASP_TYPES, GM1Params, default_gm1
 from ddg.hands import load_hand
 from ddg.objects import make_object
 from ddg.opt import (
@@ -84,9 +83,8 @@ def main(
         seed: Seed of GM1's search and of SA1's perturbations.
     """
     hand = load_hand("dlr2")
-    # About a second per demonstration; `ddg propose` caches the learned models on disk.
-    models = [learn_grasp_model(d) for d in load_demonstrations(hand.name)]
-    gm = GM1(models, GM1Params(n_candidates=n_candidates, n_steps=steps))
+    # Learned from the shipped demonstrations once (about 10 s), then read from the disk cache.
+    gm = default_gm1(hand.name, GM1Params(n_candidates=n_candidates, n_steps=steps))  # cached
     model, config, _ = load_checkpoint(em or shipped_checkpoint(), hand=hand)
     ranker = make_ranker(model, config)
 

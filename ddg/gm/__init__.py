@@ -3,7 +3,8 @@
 Learning (paper eq. 1-6): an object model of the demonstration's cloud, a contact model per finger
 link near the object at the grasp, a hand-configuration model along the closing path. Transfer
 (eq. 7): each contact model becomes a query density on a new cloud. Generation (eq. 8): sample,
-then hill-climb the product of experts; rank; make approach trajectories.
+then hill-climb the product of experts; rank; make approach trajectories. ``default_gm1`` is
+the shipped GM1 (one model per shipped demonstration), learned once and cached on disk.
 """
 
 from ddg.gm._collision import PenetrationGrid, hand_points
@@ -14,6 +15,7 @@ from ddg.gm._generate import Candidates, generate_grasps
 from ddg.gm._model import MODEL_FORMAT_VERSION, GraspModel, learn_grasp_model
 from ddg.gm._object_model import ObjectModel, object_model
 from ddg.gm._params import GM1Params
+from ddg.gm._pretrained import default_gm1
 from ddg.gm._propose import GM1, PROPOSALS_FORMAT_VERSION, Proposals
 from ddg.gm._query import QueryDensity, transfer
 
@@ -33,6 +35,7 @@ __all__ = [
     "PenetrationGrid",
     "Proposals",
     "QueryDensity",
+    "default_gm1",
     "generate_grasps",
     "hand_points",
     "learn_contact_models",
