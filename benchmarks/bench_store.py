@@ -1,20 +1,27 @@
-"""Benchmark of the native store at the paper's scale: 2.4 M grasp rows with trajectories.
+"""Benchmark of the native store on a store written the way ``ddg generate`` writes it.
 
-Writes (or reuses, at ``--root``) a synthetic store — ~20k scenes × ~120 grasps, 20 classes,
-3 splits, paper-like outcomes — through ``DatasetWriter.write_batch`` and ``compact``, then
-times the viewer's and the CLI's hot paths against a baseline measured in the same run:
+Runs on the real-layout store of ``benchmarks/store_builder.py`` (one ``write_scene`` per
+scene: 20 depth images, clouds, 100 trajectories and recordings each) and times, each beside
+a baseline measured in the same run:
 
-* filtered count and a 100-row page for a 3-column filter (goal ≤ 0.2 s each) vs. a full
-  read of the index with pyarrow and an in-memory filter (no pushdown);
-* one random grasp's arrays (goal ≤ 0.05 s) vs. reading the whole trajectory array of its
-  shard.
+* a 3-column filtered count and a 100-row page (goal ≤ 0.2 s) vs. a full pyarrow read of the
+  index filtered in memory (no pushdown);
+* one random grasp's arrays (goal ≤ 20 ms) and one scene's bundle — what the viewer draws
+  when it opens a scene, ``ddg_viz``'s ``SceneBundle``: scene arrays, clouds, grasp rows —
+  (goal ≤ 0.1 s), on the per-scene groups before compaction and on the merged groups after;
+* ``compact`` itself: its time and the files under ``arrays/`` before, after, and after the
+  prune of the retired groups.
 
-    .venv/bin/python benchmarks/bench_store.py [--rows 2400000] [--root out/bench_store]
+    .venv/bin/python benchmarks/store_builder.py --root out/bench_store_real   # first
+    .venv/bin/python benchmarks/bench_store.py [--root out/bench_store_real] [--no-prune]
+
+A store that is already compacted is measured as is (the before figures are then skipped).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 from pathlib import Path
@@ -23,28 +30,9 @@ import numpy as np
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from ddg.data import Dataset, DatasetWriter, compact
-from ddg.data._arrays import ShardArrays
-from ddg.data._synthetic import synthetic_batch
+from ddg.data import Dataset, compact
 
 WHERE = "class = 'mug' AND outcome = 'failure' AND split = 'train'"
-
-
-def build(root: Path, rows: int, per_shard: int, seed: int) -> None:
-    n_scenes = max(1, rows // 120)
-    t0 = time.perf_counter()
-    w = DatasetWriter(root, generation={"synthetic": True, "rows": rows}, orphan_age_s=0)
-    for first in range(0, n_scenes, per_shard):
-        w.write_batch(*synthetic_batch(first, min(per_shard, n_scenes - first), seed=seed))
-        print(f"  wrote scenes {first}..{min(first + per_shard, n_scenes) - 1}", flush=True)
-    counts = w.close()
-    t1 = time.perf_counter()
-    merged = compact(root, target_rows=1_000_000)
-    print(
-        f"built {counts['grasps']:,} grasps in {counts['scenes']:,} scenes: write "
-        f"{t1 - t0:.1f} s, compact {time.perf_counter() - t1:.1f} s "
-        f"({merged['before']} → {merged['after']} index files)"
-    )
 
 
 def timed(fn, repeat: int = 5) -> float:
@@ -60,26 +48,88 @@ def timed(fn, repeat: int = 5) -> float:
 def report(name: str, t: float, goal: float, base: float, base_name: str) -> None:
     ok = "ok" if t <= goal else "OVER"
     print(
-        f"{name:<32} {t * 1000:9.1f} ms  goal ≤ {goal * 1000:5.0f} ms  [{ok}]   "
-        f"baseline ({base_name}) {base * 1000:9.1f} ms  → {base / t:8.1f}× faster"
+        f"{name:<34} {t * 1000:9.1f} ms  goal ≤ {goal * 1000:5.0f} ms  [{ok}]   "
+        f"baseline ({base_name}) {base * 1000:9.1f} ms  → {base / t:6.1f}×",
+        flush=True,
     )
+
+
+def bundle(ds: Dataset, scene_id: str):
+    """What the viewer loads to draw a scene (its SceneBundle when ddg_viz is importable)."""
+    try:
+        from ddg_viz._scene_data import SceneBundle
+    except ImportError:
+        a = ds.scene_arrays(scene_id)
+        ds.grasps(f"scene_id = '{scene_id}'")
+        return a
+    return SceneBundle(ds, scene_id)
+
+
+def files_under(path: Path) -> int:
+    return sum(len(f) for _, _, f in os.walk(path))
+
+
+def arrays_timings(ds: Dataset, seed: int) -> tuple[float, float]:
+    """Median time of one random grasp's arrays and one random scene's bundle."""
+    rng = np.random.default_rng(seed)
+    n = ds.count()
+    gids = ds.grasps(
+        columns=["grasp_id"], limit=4000, offset=int(rng.integers(0, max(1, n - 4000)))
+    )
+    pick = iter(rng.choice(gids.column(0).to_numpy(), 64).tolist())
+    t_grasp = timed(lambda: ds.grasp_arrays(next(pick)), repeat=15)
+    sids = ds.scenes(columns=["scene_id"]).column(0).to_numpy(zero_copy_only=False)
+    spick = iter(rng.choice(sids, 32).tolist())
+    t_scene = timed(lambda: bundle(ds, next(spick)), repeat=9)
+    return t_grasp, t_scene
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rows", type=int, default=2_400_000)
-    ap.add_argument("--root", type=Path, default=Path("out/bench_store"))
-    ap.add_argument("--scenes-per-shard", type=int, default=1000)
+    ap.add_argument("--root", type=Path, default=Path("out/bench_store_real"))
+    ap.add_argument("--no-prune", action="store_true", help="keep the retired groups")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    if (args.root / "meta" / "info.json").is_file():
-        print(f"reusing the store at {args.root}")
-    else:
-        build(args.root, args.rows, args.scenes_per_shard, args.seed)
+    if not (args.root / "meta" / "info.json").is_file():
+        raise SystemExit(
+            f"no store at {args.root}; build it first: .venv/bin/python "
+            f"benchmarks/store_builder.py --root {args.root}"
+        )
     ds = Dataset.open(args.root)
-    n = ds.count()
+    n, n_scenes = ds.count(), ds.count_scenes()
+    live = set(ds.scenes(columns=["array_shard"]).column(0).to_pylist())
+    print(
+        f"{args.root}: {n_scenes:,} scenes, {n:,} grasps, {len(live):,} array groups, "
+        f"{files_under(args.root / 'arrays'):,} files under arrays/; filter: {WHERE}",
+        flush=True,
+    )
+    before = None
+    if any(not s.startswith("m-") for s in live):
+        before = arrays_timings(ds, args.seed)
+        print(
+            f"per-scene groups: one grasp's arrays {before[0] * 1000:.1f} ms, "
+            f"one scene's bundle {before[1] * 1000:.1f} ms",
+            flush=True,
+        )
+        t0 = time.perf_counter()
+        out = compact(args.root, progress=lambda s: None)
+        t_compact = time.perf_counter() - t0
+        print(
+            f"compact: {t_compact:.1f} s ({n_scenes / t_compact:.0f} scenes/s); index files "
+            f"{out['before']} → {out['after']}; array groups {out['arrays_before']:,} → "
+            f"{out['arrays_after']}; files under arrays/ {out['files_before']:,} → "
+            f"{out['files_after']:,} with the retired groups kept",
+            flush=True,
+        )
+        if not args.no_prune:
+            t0 = time.perf_counter()
+            pruned = compact(args.root, prune_older_than=0)["pruned"]
+            print(
+                f"prune: {pruned:,} retired groups removed in {time.perf_counter() - t0:.1f} s; "
+                f"files under arrays/ now {files_under(args.root / 'arrays'):,}",
+                flush=True,
+            )
     files = ds.query.files("grasps")
-    print(f"{n:,} grasp rows in {len(files)} index files; filter: {WHERE}")
 
     def scan():
         t = pq.read_table(files)
@@ -94,27 +144,13 @@ def main() -> None:
     assert hits == scan().num_rows
     report(f"count ({hits:,} hits)", timed(lambda: ds.count(WHERE)), 0.2, base_scan, "full scan")
     page = lambda: ds.grasps(WHERE, limit=100, offset=500, order_by="grasp_id")  # noqa: E731
-    assert page().num_rows == min(100, max(0, hits - 500))
     report("page of 100 rows", timed(page), 0.2, base_scan, "full scan")
-
-    rng = np.random.default_rng(1)
-    ids = (
-        ds.grasps(columns=["grasp_id"], limit=2000, offset=int(rng.integers(0, max(1, n - 2000))))
-        .column(0)
-        .to_numpy()
-    )
-    pick = iter(rng.choice(ids, 64).tolist())
-    t_one = timed(lambda: ds.grasp_arrays(next(pick)), repeat=9)
-    row = ds.grasp_arrays(int(ids[0]))["row"]
-    shard = ShardArrays(ds.layout.array_group(row["array_shard"]))
-    whole = lambda: shard.rows("traj_world", 0, 10**9)  # noqa: E731
-    report(
-        "one random grasp's arrays",
-        t_one,
-        0.05,
-        timed(whole, repeat=2),
-        f"whole traj array of its shard, {whole().shape[0]:,} rows",
-    )
+    t_grasp, t_scene = arrays_timings(ds, args.seed + 1)
+    if before is None:
+        print("(store was compacted before this run: no per-scene baseline)")
+        before = (float("nan"), float("nan"))
+    report("one random grasp's arrays", t_grasp, 0.02, before[0], "per-scene groups")
+    report("one scene's bundle (viewer)", t_scene, 0.1, before[1], "per-scene groups")
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ Chunks are small along the first axis so one grasp's read touches one chunk per 
 
 from __future__ import annotations
 
+import asyncio
 from pathlib import Path
 
 import numpy as np
@@ -160,6 +161,30 @@ class ShardArrays:
         arr = self._array(name)
         return None if arr is None else np.asarray(arr[start:stop])
 
+    def rows_many(self, wanted: list[tuple[str, int, int]]) -> list[np.ndarray | None]:
+        """Several ``rows(name, start, stop)`` read concurrently on zarr's event loop: one
+        grasp's 13 slices cost one round of I/O instead of 13 (each sharded-array read is
+        two small file reads: the shard's chunk index, then the chunk)."""
+        arrays = [self._array(name) for name, _, _ in wanted]
+        try:
+            from zarr.core.sync import sync
+
+            async def gather():
+                return await asyncio.gather(
+                    *(
+                        a._async_array.getitem(slice(lo, hi))
+                        for a, (_, lo, hi) in zip(arrays, wanted, strict=True)
+                        if a is not None
+                    )
+                )
+
+            got = iter(sync(gather()))
+        except (ImportError, AttributeError):  # another zarr 3: one read at a time
+            got = iter(
+                a[lo:hi] for a, (_, lo, hi) in zip(arrays, wanted, strict=True) if a is not None
+            )
+        return [None if a is None else np.asarray(next(got)) for a in arrays]
+
     def recordings(self, spans: list[tuple[int, int, int, int]]) -> list[TrialRecording | None]:
         """The recordings of many grasps (one span each, as :meth:`recording`), reading each
         array once over the rows they cover (a scene's trials sit next to each other), not
@@ -170,9 +195,13 @@ class ShardArrays:
             return [None] * len(spans)
         f_lo, f_hi = min(sp[0] for sp in live), max(sp[0] + sp[1] for sp in live)
         c_lo, c_hi = min(sp[2] for sp in live), max(sp[2] + sp[3] for sp in live)
-        frames = {f: self.rows(f"rec_{f}", f_lo, f_hi) for f in _FRAME_FIELDS}
-        contacts = {f: self.rows(f"rec_{f}", c_lo, c_hi) for f in _CONTACT_FIELDS}
-        counts = self.rows("rec_contact_count", f_lo, f_hi)
+        got = self.rows_many(
+            [(f"rec_{f}", f_lo, f_hi) for f in (*_FRAME_FIELDS, "contact_count")]
+            + [(f"rec_{f}", c_lo, c_hi) for f in _CONTACT_FIELDS]
+        )
+        frames = dict(zip(_FRAME_FIELDS, got[: len(_FRAME_FIELDS)], strict=True))
+        counts = got[len(_FRAME_FIELDS)]
+        contacts = dict(zip(_CONTACT_FIELDS, got[len(_FRAME_FIELDS) + 1 :], strict=True))
         if any(v is None for v in (*frames.values(), *contacts.values(), counts)):
             raise DatasetError(f"array group {self.path} lacks recording arrays")
         out: list[TrialRecording | None] = []

@@ -74,13 +74,18 @@ class IndexQuery:
     def _source(self, files: list[str]) -> str:
         return f"read_parquet({_sql_list(files)}, union_by_name = true)"
 
-    def _run(self, kind: str, sql_of, params=None) -> pa.Table | None:
+    def _run(self, kind: str | tuple[str, ...], sql_of, params=None) -> pa.Table | None:
+        """Run ``sql_of(source)`` (``sql_of(*sources)`` for a tuple of kinds, one listing of
+        the shards for all, so a join sees one consistent set of committed shards)."""
+        kinds = (kind,) if isinstance(kind, str) else tuple(kind)
         for attempt in (0, 1):
-            files = self.files(kind)
-            if not files:
+            shards = self.layout.committed_shards()
+            files = [self.files(k, shards) for k in kinds]
+            if not files[0]:
                 return None
             try:
-                return self.con.sql(sql_of(self._source(files)), params=params).to_arrow_table()
+                sql = sql_of(*(self._source(f) for f in files))
+                return self.con.sql(sql, params=params).to_arrow_table()
             except duckdb.IOException as exc:
                 # a compaction may have removed a member between listing and reading: list again
                 if attempt:
@@ -128,6 +133,7 @@ class IndexQuery:
         table = self._run(kind, lambda src: f"SELECT count(*) AS n FROM {src} WHERE {cond}")
         return 0 if table is None else int(table.column(0)[0].as_py())
 
-    def sql(self, kind: str, sql_of, params=None) -> pa.Table | None:
-        """Trusted SQL built by ddg itself; ``sql_of(source)`` receives the scan expression."""
+    def sql(self, kind: str | tuple[str, ...], sql_of, params=None) -> pa.Table | None:
+        """Trusted SQL built by ddg itself; ``sql_of(source)`` receives the scan expression
+        (one per kind when ``kind`` is a tuple, e.g. ``("grasps", "scenes")`` for a join)."""
         return self._run(kind, sql_of, params)
