@@ -22,6 +22,7 @@ from ddg.gm import (
     GM1Params,
     GraspModel,
     Proposals,
+    hand_points,
     learn_grasp_model,
     object_model,
     transfer,
@@ -250,6 +251,35 @@ def test_proposals_are_ranked_trajectories_ending_at_the_grasp(proposals, model,
 def test_grasps_do_not_go_below_the_table(proposals, hand):
     T = fk(hand, proposals.grasps)
     assert np.all(T[..., 2, 3] > 0.0)
+
+
+def _path_low(props, hand, params, k=12) -> np.ndarray:
+    """Lowest GM hand point along each proposal's straight approach (k poses), m."""
+    pts, owner = hand_points(hand, params)
+    w = props.waypoints  # (M, W, 7+D): straight line, orientation fixed, joints linear
+    u = np.linspace(0.0, 1.0, k)[:, None, None]
+    path = w[None, :, 0] + u * (w[None, :, -1] - w[None, :, 0])  # (k, M, 7+D)
+    T = fk(hand, path.reshape(-1, w.shape[2]))  # (k·M, L, 4, 4)
+    Tp = T[:, owner]  # (k·M, P, 4, 4): each point's link pose
+    x = np.einsum("npij,pj->npi", Tp[..., :3, :3], pts) + Tp[..., :3, 3]
+    return x[..., 2].min(axis=1).reshape(k, -1).min(axis=0)
+
+
+def test_the_whole_approach_path_is_checked_against_the_table(model, near_view, hand):
+    # A table 4 cm up makes many survivors' approaches dip into it; the search is the same
+    # either way, so only the final choice and the energies may differ.
+    high = dataclasses.replace(FAST, n_candidates=200, table_z=0.04)  # 20 survivors, keep 10
+    runs = {}
+    for k in (0, 12):
+        gm = GM1([model], dataclasses.replace(high, approach_path_checks=k))
+        runs[k] = gm.propose(near_view.cloud.points, near_view.view.position, 0, per_type=10)
+    clear = {k: _path_low(p, hand, high) >= high.table_z for k, p in runs.items()}
+    assert clear[12].sum() > clear[0].sum()
+    # A clear path keeps its energy: the same grasp scores the same in both runs.
+    for i in np.flatnonzero(clear[12]):
+        j = np.flatnonzero(np.all(np.isclose(runs[0].waypoints, runs[12].waypoints[i]), (1, 2)))
+        if len(j):
+            assert runs[0].likelihood[j[0]] == pytest.approx(runs[12].likelihood[i], abs=1e-6)
 
 
 @pytest.mark.parametrize("n", [0, 10, 249])

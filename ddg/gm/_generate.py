@@ -16,7 +16,11 @@ kernels approximately (``query_tail_eps``, see ``_query.py``); the survivors are
 exactly at the end, and that E ranks them and is returned. With ``approach_table`` the
 penetration term also penalises the table under the hand at the approach's first waypoint (the
 model's pregrasp h^t, backed off ``approach_distance`` along the palm normal, as
-``GM1.trajectories`` makes it); the waypoints in between are not checked.
+``GM1.trajectories`` makes it). The whole path is checked after the search, on the survivors
+(``approach_path_checks`` poses along it, the joints moving from h^t to the grasp's): their
+energy's first-waypoint table term is replaced by the path's worst pose, and of a model's
+survivors those whose hand points stay above ``table_z`` the whole way are kept first. The
+search's own steps are unchanged by the check (it would cost a forward kinematics per pose).
 """
 
 from __future__ import annotations
@@ -83,6 +87,8 @@ class _Energy:
                 self.blocks[a, :3, : counts[a]] = points[owner == li].T
                 self.blocks[a, 3, : counts[a]] = 1.0
         self.approach = None
+        self.approach_distance = approach
+        self.pregrasp = np.array([c.pregrasp for c in configs])
         if grid is not None and approach > 0:  # the hand at the approach's first waypoint
             w0 = np.zeros((len(configs), 7 + hand.n_joints))
             w0[:, 3] = 1.0
@@ -120,6 +126,22 @@ class _Energy:
             d0 = np.maximum(self.grid.table_z - z0, 0.0)
             e = e - np.sum(d0**2, axis=1) / self.grid.sigma**2
         return e, T
+
+    def path_table(self, mid, pos, R, q, n_checks: int) -> np.ndarray:
+        """(K, N) the table term −Σ_p (d_p/σ)² at ``n_checks`` poses along each candidate's
+        straight approach, from its first waypoint (u = 0: wrist backed off along the palm
+        normal, its model's h^t) to the grasp (u = 1), joints moving linearly between."""
+        n = len(mid)
+        u = np.linspace(0.0, 1.0, n_checks)[:, None, None]  # (K, 1, 1)
+        normal = R @ np.asarray(self.hand.palm_normal, dtype=np.float64)  # (N, 3)
+        p = pos[None] - (1.0 - u) * self.approach_distance * normal[None]  # (K, N, 3)
+        qk = self.pregrasp[mid][None] + u * (q - self.pregrasp[mid])[None]  # (K, N, D)
+        quat = np.broadcast_to(matrix_to_quat(R)[None], (n_checks, n, 4))
+        w = np.concatenate([p, quat, qk], axis=2).reshape(n_checks * n, -1)
+        T = fk(self.hand, w)
+        z = (T[:, self.links, :3, :] @ self.blocks).transpose(0, 1, 3, 2)[:, self.valid][..., 2]
+        d = np.maximum(self.grid.table_z - z, 0.0)
+        return -(np.sum(d**2, axis=1) / self.grid.sigma**2).reshape(n_checks, n)
 
 
 def generate_grasps(
@@ -249,10 +271,18 @@ def generate_grasps_batch(
         e, T = np.where(up, e_new, e), np.where(up[:, None, None, None], T_new, T)
     if eps > 0:  # the survivors' exact energy ranks them and is what is returned
         e, _ = energy(mid, pairs, pos, R, q)
+    clear = np.ones(len(mid), bool)
+    if energy.approach is not None and params.approach_path_checks > 1:
+        # The whole approach path: the energy's first-waypoint table term becomes the path's
+        # worst pose before the grasp (the grasp pose's own term is in the penetration expert).
+        table = energy.path_table(mid, pos, R, q, params.approach_path_checks)
+        clear = np.all(table == 0.0, axis=0)
+        e = e + table[:-1].min(axis=0) - table[0]
     out = []
     for m in range(len(models)):
         idx = np.flatnonzero(mid == m)
-        best = idx[np.argsort(-e[idx], kind="stable")[:n_keep]]
+        # Clear paths first, each group best energy first (lexsort: last key is primary).
+        best = idx[np.lexsort((-e[idx], ~clear[idx]))[:n_keep]]
         grasps = np.concatenate([pos[best], matrix_to_quat(R[best]), q[best]], axis=1)
         out.append(Candidates(grasps, e[best]))
     return out

@@ -105,6 +105,15 @@ class GM1Params:
     backed off ``approach_distance`` along the palm normal (ours: on 8 test scenes, grasps
     that hit the table on the approach fell from 30 % to 19 %)."""
 
+    approach_path_checks: int = 12
+    """Poses along each surviving grasp's whole approach (the straight path of
+    ``GM1.trajectories`` from its first waypoint to the grasp, joints moving from h^t to h^g)
+    at which the hand points are checked against ``table_z`` after the search: the worst pose's
+    table term replaces the first waypoint's in the energy, and among a grasp model's survivors
+    those whose path stays clear are kept first, the others only to fill ``per_type`` (ours: the
+    approach expert of ``approach_table`` checks the whole path; 0 or 1: the first waypoint
+    only). Needs ``approach_table``."""
+
     # Trajectory.
     approach_distance: float = 0.1
     """Wrist back-off along −palm normal at the first waypoint, m (the brief: 0.1)."""
@@ -131,6 +140,9 @@ class GM1Params:
             v = getattr(self, f)
             if not (isinstance(v, int) and v >= 1):
                 raise ConfigError(f"GM1Params.{f} must be an int >= 1; got {v!r}")
+        checks = self.approach_path_checks
+        if not (isinstance(checks, int) and not isinstance(checks, bool) and checks >= 0):
+            raise ConfigError(f"GM1Params.approach_path_checks must be an int >= 0; got {checks!r}")
         if not (isinstance(self.query_tail_eps, int | float) and self.query_tail_eps >= 0):
             raise ConfigError(f"GM1Params.query_tail_eps must be >= 0; got {self.query_tail_eps!r}")
         if self.n_gamma < 2:
