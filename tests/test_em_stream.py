@@ -132,7 +132,8 @@ def test_a_seed_reproduces_the_order_and_another_seed_changes_it(store):
         rng = np.random.default_rng(seed)
         plan = stream.plan(policy, rng)
         out = list(stream.batches(plan, 16, rng))
-        return [k for b in out for k in zip(b.grasp_id.tolist(), b.view_id.tolist())], out
+        keys = [k for b in out for k in zip(b.grasp_id.tolist(), b.view_id.tolist(), strict=True)]
+        return keys, out
 
     k1, b1 = epoch(7)
     k2, b2 = epoch(7)
@@ -151,13 +152,14 @@ def test_class_proportions_match_the_in_memory_sampler(store, views):
     want = Counter(zip(legacy.tags.gm[rows], legacy.tags.outcome[rows], strict=True))
     plan = stream.plan(policy, np.random.default_rng(0))
     tags = stream.tags
-    g = plan.members[np.concatenate([np.arange(a, z) for a, z in zip(plan.lo, plan.hi)])]
+    g = plan.members[np.concatenate([np.arange(a, z) for a, z in zip(plan.lo, plan.hi,
+                                                                     strict=True)])]  # fmt: skip
     got = Counter(zip(tags.gm[g], tags.outcome[g], strict=True))
     assert got[("gm2", "collided")] == 0 and got[("gm1", "collided")] > 0
     for gm in ("gm1", "gm2"):
         assert got[(gm, "success")] == want[(gm, "success")]
-        fail = lambda c: c[(gm, "failure")] + c[(gm, "collided")]  # noqa: E731
-        assert fail(got) == fail(want)
+        fails = [c[(gm, "failure")] + c[(gm, "collided")] for c in (got, want)]
+        assert fails[0] == fails[1]
         # the collided share is rounded per grasp here, per pair in memory
         assert abs(got[(gm, "collided")] - want[(gm, "collided")]) <= (N_VIEWS if views == "all"
                                                                         else 0)  # fmt: skip
@@ -185,6 +187,22 @@ def test_streamed_samples_equal_the_in_memory_samples(views):
         assert torch.equal(b.label, legacy.labels[i])
         seen += len(b)
     assert seen == len(legacy) == len(stream)
+
+
+def test_a_compacted_store_streams_the_same_samples(store, tmp_path):
+    import shutil
+
+    from ddg.data import compact
+
+    merged = tmp_path / "merged"
+    shutil.copytree(store, merged)
+    out = compact(merged, prune_older_than=0)
+    assert out["arrays_after"] < out["arrays_before"]  # the scenes now share array groups
+    a, b = StoreStream(store, views="all"), StoreStream(merged, views="all")
+    for x, y in zip(a.batches(a.plan(train=False), 50), b.batches(b.plan(train=False), 50),
+                    strict=True):  # fmt: skip
+        assert np.array_equal(x.grasp_id, y.grasp_id) and np.array_equal(x.view_id, y.view_id)
+        assert torch.equal(x.rows, y.rows) and torch.equal(x.shared, y.shared)
 
 
 def test_emg_stream_pairs_each_grasp_with_the_views_emg_samples_chose():

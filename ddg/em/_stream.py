@@ -5,9 +5,9 @@
 view, so 24 GB for 200k grasps of 20-view scenes. A :class:`StoreStream` keeps a compact index
 in memory and reads the arrays while it trains; memory is set by ``open_blocks``, not by the store.
 
-What stays in memory is O(grasps) but small (``ddg.em._stream_index``: about 75 bytes a grasp
-and 150 a kept view, read from the index in pages): per grasp its id, scene, view, type and
-outcome/gm tags; per scene its shard, rows and view poses.
+What stays in memory is O(grasps) but small (``ddg.em._stream_index``: about 63 bytes a grasp
+and 140 a kept view, read from the index as streamed batches): per grasp its id, scene, view,
+type and outcome/gm tags; per scene its shard, rows and view poses.
 
 A **block** is one (scene, view) with the grasps of this epoch paired with it. Blocks are the
 unit of reading because both inputs are per view: the EM image (computed from the stored DDG
@@ -358,7 +358,7 @@ class StoreStream:
             grasp.append(blk.members[p])
         g = np.concatenate(grasp)
         views = np.repeat(plan.view[blocks[cuts[:-1]]], np.diff(cuts))
-        return (shared, torch.cat(rows), torch.from_numpy(self.index.label[g].astype(np.int64)),
+        return (shared, torch.cat(rows), torch.from_numpy(self.index.label(g)),
                 self.index.gid[g], self.index.vid[views])  # fmt: skip
 
     def _shard(self, code: int):
@@ -389,7 +389,7 @@ class StoreStream:
         s = int(ix.view_scene[v])
         shard = self._shard(int(ix.scene_shard[s]))
         u, inv = np.unique(members, return_inverse=True)
-        rows = ix.grasp_row[s] + ix.k[u].astype(np.int64)
+        rows = ix.grasp_row[s] + ix.row_in_scene(u)
         r0, r1 = int(rows.min()), int(rows.max()) + 1
         name = "traj_cam" if self.views == "paired" else "traj_world"
         traj = self._read(shard, name, r0, r1, s)[rows - r0]
