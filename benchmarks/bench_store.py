@@ -105,6 +105,15 @@ def main() -> None:
     )
     before = None
     if any(not s.startswith("m-") for s in live):
+        # the index first (``ddg generate`` writes one index file per scene too), so that the
+        # baseline isolates what merging the arrays changes
+        t0 = time.perf_counter()
+        out = compact(args.root, arrays=False)
+        print(
+            f"index-only compact: {time.perf_counter() - t0:.1f} s, index files "
+            f"{out['before']:,} → {out['after']}",
+            flush=True,
+        )
         before = arrays_timings(ds, args.seed)
         print(
             f"per-scene groups: one grasp's arrays {before[0] * 1000:.1f} ms, "
@@ -112,7 +121,12 @@ def main() -> None:
             flush=True,
         )
         t0 = time.perf_counter()
-        out = compact(args.root, progress=lambda s: None)
+        out = compact(
+            args.root,
+            progress=lambda s: (
+                print("  " + s, flush=True) if "batch" in s or "index" in s else None
+            ),
+        )
         t_compact = time.perf_counter() - t0
         print(
             f"compact: {t_compact:.1f} s ({n_scenes / t_compact:.0f} scenes/s); index files "
