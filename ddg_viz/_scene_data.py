@@ -15,7 +15,7 @@ from functools import cached_property
 import numpy as np
 import trimesh
 
-from ddg.data import Dataset
+from ddg.data import EM_SCORE_COLUMNS, Dataset
 from ddg.gm import GRASP_TYPES
 from ddg.scene import Scene
 from ddg.sensing import View, crop_source_pixels, ddg_depth_from_png
@@ -75,7 +75,7 @@ class SceneBundle:
         self._depth = arrays["depth"]
         self._clouds = arrays["clouds"]
         cols = ["grasp_id", "grasp_type", "view_id", "likelihood", "gm_rank", "outcome"]
-        cols += ["cause", "em1", "em2", "em3"]
+        cols += ["cause", *EM_SCORE_COLUMNS]
         t = ds.grasps(f"scene_id = '{scene_id.replace(chr(39), chr(39) * 2)}'", cols)
         g = {c: t.column(c).to_pylist() for c in cols}
         order = np.argsort(np.asarray(g["grasp_id"], np.int64))
@@ -91,7 +91,7 @@ class SceneBundle:
             v = np.array([np.nan if x is None else x for x in col(name)], np.float64)
             return v
 
-        stored_em = {n.upper(): em(n) for n in ("em1", "em2", "em3") if np.isfinite(em(n)).any()}
+        stored_em = {n.upper(): em(n) for n in EM_SCORE_COLUMNS if np.isfinite(em(n)).any()}
         self.candidates = Candidates(
             waypoints=np.asarray(arrays["traj_world"], np.float64)[: len(take)],
             grasp_type=col("grasp_type", np.int64),

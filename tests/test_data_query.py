@@ -143,3 +143,35 @@ def test_stats_match_a_hand_made_store(tmp_path):
 def test_stats_by_class(store):
     rows = Dataset.open(store).stats(group_by=["class"])
     assert sum(r["grasps"] for r in rows) == 48 and np.all([r["scenes"] == 1 for r in rows])
+
+
+def test_a_store_written_before_the_emg_column_reads_it_as_null_and_can_be_scored(tmp_path):
+    import pyarrow.parquet as pq
+
+    from ddg.data._layout import Layout
+    from ddg.data._scores import write_scores
+
+    root = tmp_path / "old"
+    w = DatasetWriter(root, orphan_age_s=0)
+    for i in (0, 30):
+        w.write_scene(**synthetic_scene(i))
+    w.close()
+    layout = Layout(root)
+    for s in layout.committed_shards():  # as a store written before the column existed
+        path = layout.grasps_file(s)
+        t = pq.read_table(path)
+        pq.write_table(t.drop_columns(["emg"]), path)
+    ds = Dataset.open(root)
+    n = ds.count()
+    t = ds.grasps(columns=["grasp_id", "emg", "em1"])
+    assert t.num_rows == n and t.column("emg").null_count == n
+    assert ds.count("emg IS NULL") == n and ds.count("emg > 0.5") == 0
+    ids = t.column("grasp_id").to_numpy()
+    scores = np.linspace(0.0, 1.0, n, dtype=np.float32)
+    assert write_scores(root, "emg", ids, scores) == n
+    back = Dataset.open(root).grasps(columns=["grasp_id", "emg"])
+    cols = (back.column("grasp_id").to_pylist(), back.column("emg").to_pylist())
+    got = dict(zip(*cols, strict=True))
+    np.testing.assert_allclose([got[int(i)] for i in ids], scores)
+    with pytest.raises(ConfigError, match="not one of em1, em2, em3, emg"):
+        write_scores(root, "em9", ids, scores)

@@ -23,7 +23,7 @@ class EvalEm:
     png: Path | None = None
     """Write the success-vs-rank curves (GM, EM, optimal order) here."""
     write_scores: bool = False
-    """Store the scores in the index's em1/em2/em3 column (the checkpoint's arch)."""
+    """Store the scores in the index's em1/em2/em3/emg column (the checkpoint's arch)."""
     k: int = 20
     """Ranks in the curves."""
     hand: str = "dlr2"

@@ -33,12 +33,20 @@ from ddg.data._frames import ddg_view_matrix, from_ddg_view, to_ddg_view, to_fra
 from ddg.data._layout import FORMAT, FORMAT_VERSION
 from ddg.data._query import QUERY_COLUMNS, query_grasps, store_stats
 from ddg.data._records import GraspRecord
-from ddg.data._schema import GRASP_BITS, GRASPS_SCHEMA, OBJECTS_SCHEMA, SCENES_SCHEMA, grasp_id
+from ddg.data._schema import (
+    EM_SCORE_COLUMNS,
+    GRASP_BITS,
+    GRASPS_SCHEMA,
+    OBJECTS_SCHEMA,
+    SCENES_SCHEMA,
+    grasp_id,
+)
 from ddg.data._stats import STATS_COLUMNS, format_stats, stats
 from ddg.data._where import sql_literal, where_sql
 from ddg.data._writer import N_WAYPOINTS, DatasetWriter
 
 __all__ = [
+    "EM_SCORE_COLUMNS",
     "ANY",
     "BROWSE_SORTS",
     "EXPORT_LIMIT",

@@ -30,7 +30,7 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 
 from ddg.data._query import QUERY_COLUMNS
-from ddg.data._schema import GRASPS_SCHEMA
+from ddg.data._schema import EM_SCORE_COLUMNS, GRASPS_SCHEMA
 from ddg.data._where import sql_literal, where_sql
 from ddg.errors import ConfigError
 
@@ -61,7 +61,7 @@ ANY = "(any)"
 """The value of a dropdown filter that does not filter."""
 FILTER_COLUMNS = ("split", "class", "gm", "outcome", "cause", "grasp_type_name")
 """Grasps columns filtered by equality (one value each)."""
-EM_COLUMNS = ("em1", "em2", "em3")
+EM_COLUMNS = EM_SCORE_COLUMNS
 """Stored EM success probabilities (filled in after generation; may be all null)."""
 BROWSE_SORTS: dict[str, str] = {
     "grasp id": "grasp_id",
@@ -74,6 +74,7 @@ BROWSE_SORTS: dict[str, str] = {
     "EM1": "em1",
     "EM2": "em2",
     "EM3": "em3",
+    "EMG": "emg",
 }
 """Sort choices a person sees → the grasps column ordered by."""
 EXPORT_LIMIT = 100_000
@@ -176,7 +177,10 @@ def browse_conditions(filters: Mapping[str, str], columns: Sequence[str]) -> lis
     em = str(filters.get("disagree", "") or "")
     if em and em != "(off)":
         if em.lower() not in EM_COLUMNS:
-            raise ConfigError(f"EM ≠ label: unknown EM {em!r}; expected one of EM1, EM2, EM3")
+            raise ConfigError(
+                f"EM ≠ label: unknown EM {em!r}; expected one of "
+                + ", ".join(c.upper() for c in EM_COLUMNS)
+            )
         out.append(Condition(f"{em.upper()} ≠ label", _em_condition(em.lower()), em.lower(), "em"))
     sql = str(filters.get("sql", "") or "").strip()
     if sql:

@@ -16,6 +16,10 @@ from ddg.errors import ConfigError, DatasetError
 __all__ = ["IndexQuery"]
 
 _SCHEMAS = {"grasps": GRASPS_SCHEMA, "scenes": SCENES_SCHEMA}
+_DUCK = {pa.float32(): "FLOAT", pa.float64(): "DOUBLE", pa.int8(): "TINYINT",
+         pa.int16(): "SMALLINT", pa.int32(): "INTEGER", pa.int64(): "BIGINT",
+         pa.string(): "VARCHAR", pa.bool_(): "BOOLEAN"}  # fmt: skip
+"""DuckDB's names of the index schemas' column types (for columns an old shard lacks)."""
 
 
 def _sql_list(paths: Sequence[str]) -> str:
@@ -39,6 +43,7 @@ class IndexQuery:
         self._local = threading.local()
         self._cursors: list[duckdb.DuckDBPyConnection] = []
         self._lock = threading.Lock()
+        self._missing_cache: dict[tuple, tuple[str, ...]] = {}
 
     @property
     def con(self) -> duckdb.DuckDBPyConnection:
@@ -71,8 +76,27 @@ class IndexQuery:
     def columns(self, kind: str) -> tuple[str, ...]:
         return tuple(_SCHEMAS[kind].names)
 
-    def _source(self, files: list[str]) -> str:
-        return f"read_parquet({_sql_list(files)}, union_by_name = true)"
+    def _source(self, files: list[str], kind: str | None = None) -> str:
+        src = f"read_parquet({_sql_list(files)}, union_by_name = true)"
+        missing = self._missing(kind, files, src) if kind is not None else ()
+        if not missing:
+            return src
+        # Columns added to the schema after these shards were written read as null.
+        nulls = ", ".join(f'CAST(NULL AS {_DUCK[_SCHEMAS[kind].field(c).type]}) AS "{c}"'
+                          for c in missing)  # fmt: skip
+        return f"(SELECT *, {nulls} FROM {src})"
+
+    def _missing(self, kind: str, files: list[str], src: str) -> tuple[str, ...]:
+        """Schema columns none of ``files`` holds (cached per file list)."""
+        key = (kind, tuple(files))
+        hit = self._missing_cache.get(key)
+        if hit is None:
+            have = {r[0] for r in self.con.sql(f"DESCRIBE SELECT * FROM {src}").fetchall()}
+            hit = tuple(c for c in _SCHEMAS[kind].names if c not in have)
+            if len(self._missing_cache) > 64:
+                self._missing_cache.clear()
+            self._missing_cache[key] = hit
+        return hit
 
     def _run(self, kind: str | tuple[str, ...], sql_of, params=None) -> pa.Table | None:
         """Run ``sql_of(source)`` (``sql_of(*sources)`` for a tuple of kinds, one listing of
@@ -84,7 +108,7 @@ class IndexQuery:
             if not files[0]:
                 return None
             try:
-                sql = sql_of(*(self._source(f) for f in files))
+                sql = sql_of(*(self._source(f, k) for f, k in zip(files, kinds, strict=True)))
                 return self.con.sql(sql, params=params).to_arrow_table()
             except duckdb.IOException as exc:
                 # a compaction may have removed a member between listing and reading: list again

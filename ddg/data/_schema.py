@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import pyarrow as pa
 
-__all__ = ["GRASPS_SCHEMA", "OBJECTS_SCHEMA", "SCENES_SCHEMA", "grasp_id", "GRASP_BITS"]
+__all__ = [
+    "EM_SCORE_COLUMNS",
+    "GRASPS_SCHEMA",
+    "OBJECTS_SCHEMA",
+    "SCENES_SCHEMA",
+    "grasp_id",
+    "GRASP_BITS",
+]
 
 GRASP_BITS = 20
 """grasp_id = scene_index << GRASP_BITS | index of the grasp in its scene (≤ 1,048,575)."""
@@ -45,6 +52,10 @@ SCENES_SCHEMA = pa.schema(
     ]
 )
 
+EM_SCORE_COLUMNS = ("em1", "em2", "em3", "emg")
+"""Grasps index columns holding an EM's success probability, one per architecture (the
+checkpoint's ``arch``); filled in after generation (``ddg eval-em --write-scores``), else null."""
+
 GRASPS_SCHEMA = pa.schema(
     [
         ("grasp_id", pa.int64()),
@@ -68,6 +79,7 @@ GRASPS_SCHEMA = pa.schema(
         ("em1", _f32),  # EM success probabilities, filled in later
         ("em2", _f32),
         ("em3", _f32),
+        ("emg", _f32),  # EM-G's (ddg.em._emg); stores written before it read it as null
         ("array_shard", pa.string()),
         ("array_row", pa.int32()),  # row of the grasp in the shard's trajectory arrays
         ("rec_frame_start", pa.int64()),

@@ -17,16 +17,17 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from ddg.data import _layout as lay
+from ddg.data._schema import EM_SCORE_COLUMNS
 from ddg.errors import ConfigError, DatasetError
 
 __all__ = ["SCORE_COLUMNS", "write_scores"]
 
-SCORE_COLUMNS = ("em1", "em2", "em3")
+SCORE_COLUMNS = EM_SCORE_COLUMNS
 """Index columns that hold EM success probabilities."""
 
 
 def write_scores(root: str | os.PathLike, column: str, grasp_ids, scores) -> int:
-    """Set ``column`` (em1, em2 or em3) of the grasps ``grasp_ids`` (N,) to ``scores`` (N,).
+    """Set ``column`` (em1, em2, em3 or emg) of the grasps ``grasp_ids`` (N,) to ``scores`` (N,).
 
     Returns the number of rows written. Grasp ids missing from the store are a DatasetError
     (nothing is written then).
@@ -56,6 +57,8 @@ def write_scores(root: str | os.PathLike, column: str, grasp_ids, scores) -> int
     sorted_ids, sorted_vals = ids[order], vals[order]
     for path, gid, hit in plans:
         t = pq.read_table(path)
+        if column not in t.schema.names:  # a shard written before the column existed
+            t = t.append_column(pa.field(column, pa.float32()), pa.nulls(len(t), pa.float32()))
         old = t.column(column).to_numpy(zero_copy_only=False).astype(np.float32)
         old = np.where(pc.is_null(t.column(column)).to_numpy(zero_copy_only=False), np.nan, old)
         pos = np.searchsorted(sorted_ids, gid[hit])

@@ -34,6 +34,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
+from ddg.data._schema import EM_SCORE_COLUMNS
 from ddg.errors import DdgError
 from ddg.eval._em_quality import _groups, classification
 from ddg.eval._ranking import order, precision_at_k
@@ -64,9 +65,7 @@ SAMPLE_COLUMNS = (
     "grasp_type",
     "outcome",
     "likelihood",
-    "em1",
-    "em2",
-    "em3",
+    *EM_SCORE_COLUMNS,
 )
 
 

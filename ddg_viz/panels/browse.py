@@ -61,7 +61,7 @@ DROPDOWNS = (
 SQL_HINT = (
     "a WHERE clause over the grasps index, e.g. gm_rank < 5 AND likelihood > 40; columns: "
     "grasp_id, scene_id, object_id, split, class, gm, grasp_type_name, view_id, likelihood, "
-    "gm_rank, outcome, cause, pushed, drift_*, em1–em3"
+    "gm_rank, outcome, cause, pushed, drift_*, em1–em3, emg"
 )
 
 

@@ -20,6 +20,7 @@ import threading
 
 import numpy as np
 
+from ddg.data import EM_SCORE_COLUMNS
 from ddg.errors import DdgError
 from ddg.eval import (
     OPTIMAL,
@@ -45,7 +46,7 @@ GM_COLOUR, OPTIMAL_COLOUR = "#1f77b4", "#7f7f7f"
 def stored_column(name: str) -> str | None:
     """The index column of a stored-EM scorer name ("EM1 (stored)" → "em1"), else None."""
     head, _, tail = name.partition(" ")
-    return head.lower() if tail == "(stored)" and head.lower() in ("em1", "em2", "em3") else None
+    return head.lower() if tail == "(stored)" and head.lower() in EM_SCORE_COLUMNS else None
 
 
 class CompareCurves:
