@@ -191,36 +191,27 @@ class Dataset:
         (:class:`ddg.sensing.View`), ``recording`` (TrialRecording or None), ``row`` (the
         grasp's index row as a dict).
 
-        One index query joins the grasp's row to its scene's (the scene's row is found by
-        ``scene_index`` = ``grasp_id >> GRASP_BITS``, which the sorted index files' statistics
-        prune on), and the array slices are read concurrently.
+        The scene's row is looked up by ``scene_index`` = ``grasp_id >> GRASP_BITS`` (the sorted
+        index files' statistics prune on it; a join of the two scans cost 60 ms on a 270k-row
+        index), and the recording's ten slices are read concurrently (``rows_many``).
         """
         gid = int(grasp_id)
-        cols = ", ".join(f'g."{c}"' for c in self.query.columns("grasps"))
-        t = self.query.sql(
-            ("grasps", "scenes"),
-            lambda g, s: (
-                f"SELECT {cols}, s.view_ids AS s_view_ids, s.view_T_world_cam, "
-                "s.view_intrinsics, s.view_row AS s_view_row, s.array_shard AS s_array_shard "
-                f"FROM {g} AS g LEFT JOIN (SELECT * FROM {s} WHERE scene_index = $2) AS s "
-                "ON s.scene_id = g.scene_id WHERE g.grasp_id = $1 LIMIT 1"
-            ),
-            params=[gid, gid >> GRASP_BITS],
-        )
-        if t is None or t.num_rows == 0:
+        t = self.query.select("grasps", raw_where="grasp_id = $1", params=[gid])
+        if t.num_rows == 0:
             raise DatasetError(f"no grasp {grasp_id} in {self.root}")
-        full = t.to_pylist()[0]
-        scene = {
-            "view_ids": full.pop("s_view_ids"),
-            "view_T_world_cam": full.pop("view_T_world_cam"),
-            "view_intrinsics": full.pop("view_intrinsics"),
-            "view_row": full.pop("s_view_row"),
-            "array_shard": full.pop("s_array_shard"),
-        }
-        row = full
-        if scene["array_shard"] is None:  # an index whose scene row lacks the grasp's index
+        row = t.slice(0, 1).to_pylist()[0]
+        cols = ["view_ids", "view_T_world_cam", "view_intrinsics", "view_row", "array_shard"]
+        t = self.query.select(
+            "scenes",
+            columns=cols,
+            raw_where="scene_index = $1 AND scene_id = $2",
+            params=[gid >> GRASP_BITS, row["scene_id"]],
+        )
+        if t.num_rows == 0:  # a scene written with an explicit, unrelated scene_index
             srow = self._scene_row(row["scene_id"])
-            scene = {k: srow[k] for k in scene}
+            scene = {k: srow[k] for k in cols}
+        else:
+            scene = t.slice(0, 1).to_pylist()[0]
         shard = self._arrays(row["array_shard"])
         r = int(row["array_row"])
         out = {"row": row, "depth": None, "view": None}
@@ -228,16 +219,11 @@ class Dataset:
         if row["view_id"] in (scene["view_ids"] or []):
             k = scene["view_ids"].index(row["view_id"])
             out["view"] = views_of(scene)[k]
-        wanted = [("traj_world", r, r + 1), ("traj_cam", r, r + 1)]
-        same = scene["array_shard"] == row["array_shard"]
-        if k is not None and same:
-            v = int(scene["view_row"]) + k
-            wanted.append(("depth", v, v + 1))
-        got = shard.rows_many(wanted)
-        out["traj_world"], out["traj_cam"] = got[0][0], got[1][0]
+        out["traj_world"] = shard.rows("traj_world", r, r + 1)[0]
+        out["traj_cam"] = shard.rows("traj_cam", r, r + 1)[0]
         if k is not None:
             v = int(scene["view_row"]) + k
-            depth = got[2] if same else self._arrays(scene["array_shard"]).rows("depth", v, v + 1)
+            depth = self._arrays(scene["array_shard"]).rows("depth", v, v + 1)
             out["depth"] = None if depth is None else depth[0]
         out["recording"] = shard.recording(
             (
