@@ -96,11 +96,11 @@ def bench_reference(limit: int | None, record: bool) -> None:
     )
 
 
-def bench_overhead(hand, repeat: int) -> None:
+def bench_overhead(hand, repeat: int, record: bool) -> None:
     parts = [_cylinder(0.033, 0.12)]
     sm = build_model(hand, parts, np.zeros(3), np.array([1.0, 0, 0, 0]), 0.3, 0.9)
     w = power_grasp_for_cylinder(hand, np.zeros(3), 0.033, 0.12)
-    cfg = TrialConfig()
+    cfg = TrialConfig(record=record)
     simulate(sm, w, cfg)  # warm caches
     # Capture the exact control sequence the trial gives mj_step, and its start state.
     calls: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]] = []
@@ -141,7 +141,10 @@ def bench_overhead(hand, repeat: int) -> None:
     same = np.array_equal(final, d.qpos)
     steps = sum(c[3] for c in calls)
     t_trial, t_raw = min(trial_t), min(raw_t)
-    print(f"(b) one can trial ({result.outcome}), {steps} steps in {len(calls)} mj_step calls")
+    print(
+        f"(b) one can trial ({result.outcome}, recording {'on' if cfg.record else 'off'}), "
+        f"{steps} steps in {len(calls)} mj_step calls"
+    )
     print(f"    trial {t_trial * 1e3:.1f} CPU-ms; bare mj_step replay {t_raw * 1e3:.1f} CPU-ms")
     print(f"    replay reaches the trial's final state bit for bit: {same}")
     print(f"    ratio trial / mj_step = {t_trial / t_raw:.3f}  (goal <= {GOAL_RATIO:g})")
@@ -154,7 +157,8 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="repeats of the overhead trial")
     args = parser.parse_args()
     bench_reference(args.limit, record=not args.no_record)
-    bench_overhead(load_hand("dlr2"), max(3, args.repeat))
+    for record in (True, False):  # recordings on (as `ddg generate`), off (`--no-record`)
+        bench_overhead(load_hand("dlr2"), max(3, args.repeat), record)
 
 
 if __name__ == "__main__":
