@@ -348,7 +348,9 @@ def test_ctrl_c_stops_generation_at_once_and_the_rerun_resumes(tmp_path):
             if _running(w):
                 os.kill(w, signal.SIGKILL)
     # Before: the parent waited for every queued scene (shutdown(wait=True)) before exiting.
-    assert stop_s < 5.0, f"took {stop_s:.1f} s to stop"
+    # 0.5 s on a quiet machine, 6.7 s once in a fresh-clone run with the whole suite loading
+    # both cores; the old code took 17.8 s here (3 queued scenes of about 6 s each).
+    assert stop_s < 10.0, f"took {stop_s:.1f} s to stop"
     assert proc.returncode == 130, err
     assert "interrupted" in err and "re-run the same command to resume" in err, err
     assert not [w for w in workers if _running(w)], "workers outlived the interrupted parent"

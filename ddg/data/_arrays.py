@@ -17,7 +17,6 @@ Chunks are small along the first axis so one grasp's read touches one chunk per 
 
 from __future__ import annotations
 
-import asyncio
 from pathlib import Path
 
 import numpy as np
@@ -162,28 +161,13 @@ class ShardArrays:
         return None if arr is None else np.asarray(arr[start:stop])
 
     def rows_many(self, wanted: list[tuple[str, int, int]]) -> list[np.ndarray | None]:
-        """Several ``rows(name, start, stop)`` read concurrently on zarr's event loop: one
-        grasp's 13 slices cost one round of I/O instead of 13 (each sharded-array read is
-        two small file reads: the shard's chunk index, then the chunk)."""
-        arrays = [self._array(name) for name, _, _ in wanted]
-        try:
-            from zarr.core.sync import sync
+        """Several ``rows(name, start, stop)``, in order (None for an array the shard lacks).
 
-            async def gather():
-                return await asyncio.gather(
-                    *(
-                        a._async_array.getitem(slice(lo, hi))
-                        for a, (_, lo, hi) in zip(arrays, wanted, strict=True)
-                        if a is not None
-                    )
-                )
-
-            got = iter(sync(gather()))
-        except (ImportError, AttributeError):  # another zarr 3: one read at a time
-            got = iter(
-                a[lo:hi] for a, (_, lo, hi) in zip(arrays, wanted, strict=True) if a is not None
-            )
-        return [None if a is None else np.asarray(next(got)) for a in arrays]
+        One at a time on purpose. Reading them concurrently through zarr's private async API
+        (``_async_array``) saved a few ms per grasp, but the 8-page soak then failed once with
+        an asyncio-internal "deque mutated during iteration", and that was the viewer's only
+        asyncio use; the viewer reads from many threads at once."""
+        return [self.rows(name, lo, hi) for name, lo, hi in wanted]
 
     def recordings(self, spans: list[tuple[int, int, int, int]]) -> list[TrialRecording | None]:
         """The recordings of many grasps (one span each, as :meth:`recording`), reading each
