@@ -347,10 +347,14 @@ def test_ctrl_c_stops_generation_at_once_and_the_rerun_resumes(tmp_path):
         for w in workers:
             if _running(w):
                 os.kill(w, signal.SIGKILL)
-    # Before: the parent waited for every queued scene (shutdown(wait=True)) before exiting.
-    # 0.5 s on a quiet machine, 6.7 s once in a fresh-clone run with the whole suite loading
-    # both cores; the old code took 17.8 s here (3 queued scenes of about 6 s each).
-    assert stop_s < 10.0, f"took {stop_s:.1f} s to stop"
+    # Before: the parent waited for every queued scene (shutdown(wait=True)) and wrote all four
+    # (17.8 s). Now nothing queued runs: the stop takes 0.5 s on a quiet machine, and 6.7 s and
+    # 11.9 s were seen in fresh-clone runs with the whole suite loading both cores, so the
+    # time is only bounded loosely; that the queued scene was never written is the test.
+    left_out = root / "meta" / "left_out"
+    finished = _committed_scenes(root) + (len(list(left_out.iterdir())) if left_out.is_dir() else 0)
+    assert finished < 4, f"every scene ran to the end ({stop_s:.1f} s)"
+    assert stop_s < 60.0, f"took {stop_s:.1f} s to stop"
     assert proc.returncode == 130, err
     assert "interrupted" in err and "re-run the same command to resume" in err, err
     assert not [w for w in workers if _running(w)], "workers outlived the interrupted parent"
