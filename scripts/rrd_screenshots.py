@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -42,7 +43,7 @@ def shoot(rrd: Path, png: Path) -> None:
     server = subprocess.Popen(
         [rerun, "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web), "--port",
          str(grpc), str(rrd)],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
     )  # fmt: skip
     try:
         time.sleep(3)
@@ -55,8 +56,8 @@ def shoot(rrd: Path, png: Path) -> None:
             time.sleep(LOAD_S)
             page.screenshot(path=str(png), timeout=120_000)
             b.close()
-    finally:
-        server.terminate()
+    finally:  # the rerun command's child is the web server: end the whole group
+        os.killpg(server.pid, signal.SIGTERM)
         server.wait(timeout=30)
     print("wrote", png)
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import io
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -88,7 +89,7 @@ def test_every_view_shows_its_data_at_first_open(grid_rrd):
     server = subprocess.Popen(
         [RERUN, "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web), "--port",
          str(grpc), str(out)],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
     )  # fmt: skip
     url = (f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy"
            "&renderer=webgl")  # fmt: skip
@@ -122,7 +123,9 @@ def test_every_view_shows_its_data_at_first_open(grid_rrd):
                 Image.fromarray(img).save(art / "rrd-first-open.png")
             b.close()
     finally:
-        server.terminate()
+        # The rerun command is a wrapper that starts the viewer binary as its child: end the
+        # whole group, or the web server lives on (two left by earlier runs ate a core each).
+        os.killpg(server.pid, signal.SIGTERM)
         server.wait(timeout=30)
     assert not failures, failures
 
