@@ -329,7 +329,7 @@ def test_ctrl_c_stops_generation_at_once_and_the_rerun_resumes(tmp_path):
     import time
 
     root = tmp_path / "store"
-    cmd = _generate_cmd(root, scenes=4)
+    cmd = _generate_cmd(root, scenes=8)  # > the 4 in flight: some can never start
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)  # fmt: skip
     workers: list[int] = []
@@ -347,13 +347,13 @@ def test_ctrl_c_stops_generation_at_once_and_the_rerun_resumes(tmp_path):
         for w in workers:
             if _running(w):
                 os.kill(w, signal.SIGKILL)
-    # Before: the parent waited for every queued scene (shutdown(wait=True)) and wrote all four
+    # Before: the parent waited for every queued scene (shutdown(wait=True)) and wrote them all
     # (17.8 s). Now nothing queued runs: the stop takes 0.5 s on a quiet machine, and 6.7 s and
     # 11.9 s were seen in fresh-clone runs with the whole suite loading both cores, so the
     # time is only bounded loosely; that the queued scene was never written is the test.
     left_out = root / "meta" / "left_out"
     finished = _committed_scenes(root) + (len(list(left_out.iterdir())) if left_out.is_dir() else 0)
-    assert finished < 4, f"every scene ran to the end ({stop_s:.1f} s)"
+    assert finished < 8, f"every scene ran to the end ({stop_s:.1f} s)"
     assert stop_s < 60.0, f"took {stop_s:.1f} s to stop"
     assert proc.returncode == 130, err
     assert "interrupted" in err and "re-run the same command to resume" in err, err
@@ -362,7 +362,7 @@ def test_ctrl_c_stops_generation_at_once_and_the_rerun_resumes(tmp_path):
     assert done.returncode == 0, done.stderr
     summary = json.loads(done.stdout)
     assert summary["already_done"] >= 1
-    assert summary["already_done"] + summary["written"] + summary["left_out"] == 4
+    assert summary["already_done"] + summary["written"] + summary["left_out"] == 8
     with Dataset.open(root) as ds:
         g = ds.grasps(columns=["grasp_id", "scene_id"]).to_pylist()
         n_scenes = ds.count_scenes()
