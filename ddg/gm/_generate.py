@@ -119,13 +119,17 @@ class _Energy:
         lq = self.index.evaluate_pq(den, Tc[:, :3, 3], matrix_to_quat(Tc[:, :3, :3]), tail_eps)
         e = e + np.bincount(cand, weights=lq, minlength=len(mid))
         if self.grid is not None:
-            x = (T[:, self.links, :3, :] @ self.blocks).transpose(0, 1, 3, 2)[:, self.valid]
+            x = self.points(T)
             e = e + self.grid.penalty(x)
         if self.approach is not None:  # the table only: the object is approach_distance away
             z0 = np.matmul(self.approach[mid], R[:, 2, :, None])[..., 0] + pos[:, 2:3]
             d0 = np.maximum(self.grid.table_z - z0, 0.0)
             e = e - np.sum(d0**2, axis=1) / self.grid.sigma**2
         return e, T
+
+    def points(self, T: np.ndarray) -> np.ndarray:
+        """(N, P, 3) world hand points of link poses T (N, L, 4, 4)."""
+        return (T[:, self.links, :3, :] @ self.blocks).transpose(0, 1, 3, 2)[:, self.valid]
 
     def path_table(self, mid, pos, R, q, n_checks: int) -> np.ndarray:
         """(K, N) the table term −Σ_p (d_p/σ)² at ``n_checks`` poses along each candidate's
@@ -139,7 +143,7 @@ class _Energy:
         quat = np.broadcast_to(matrix_to_quat(R)[None], (n_checks, n, 4))
         w = np.concatenate([p, quat, qk], axis=2).reshape(n_checks * n, -1)
         T = fk(self.hand, w)
-        z = (T[:, self.links, :3, :] @ self.blocks).transpose(0, 1, 3, 2)[:, self.valid][..., 2]
+        z = self.points(T)[..., 2]
         d = np.maximum(self.grid.table_z - z, 0.0)
         return -(np.sum(d**2, axis=1) / self.grid.sigma**2).reshape(n_checks, n)
 
