@@ -236,3 +236,16 @@ def test_balanced_validation_loss_weights_both_classes_equally():
     assert loss == pytest.approx((lp + 9 * ln) / 10) and acc == pytest.approx(0.1)
     assert balanced == pytest.approx((lp + ln) / 2)
     assert list(conf) == [1, 9, 0, 0]
+
+
+def test_frozen_trunk_cache_trains_as_without_it(tiny_source):
+    cfg = EMConfig(arch="em1", preset="lite")
+    kw = dict(epochs=2, batch_size=16, progress=False, seed=1)
+    a = train_em(cfg, tiny_source, tiny_source, model=build_model(cfg), **kw)
+    b = train_em(cfg, tiny_source, tiny_source, model=build_model(cfg), cache_trunk=False, **kw)
+    assert build_model(cfg).trunk_frozen() and not build_model(EMConfig(arch="em2")).trunk_frozen()
+    for ra, rb in zip(a.history, b.history, strict=True):
+        assert ra.train_loss == pytest.approx(rb.train_loss, rel=1e-4)
+        assert ra.val_loss == pytest.approx(rb.val_loss, rel=1e-4)
+    sa, sb = a.model.state_dict(), b.model.state_dict()
+    assert all(torch.allclose(sa[k], sb[k], atol=1e-5) for k in sa)

@@ -145,3 +145,32 @@ def test_train_em_emg_writes_a_checkpoint_that_ranks(tmp_path, capsys):
     assert summary["train"]["rows"] == 200 and summary["val"]["rows"] == 100
     model, config, _ = load_checkpoint(out, hand="dlr2")
     assert isinstance(model, EMG) and config.arch == "emg"
+
+
+def test_ensemble_averages_its_members_probabilities(scene):
+    view_in, g, _ = scene
+    torch.manual_seed(1)
+    ens = EMG(EMGConfig.for_hand(load_hand("dlr2"), members=3)).eval()
+    v = emg_view(view_in, ens.config)
+    with torch.no_grad():
+        f = ens.features(v, g)
+        p = torch.stack([torch.softmax(m(f), -1) for m in ens.mlp.members]).mean(0)
+        np.testing.assert_allclose(torch.softmax(ens.head(f), -1), p, atol=1e-6)
+    assert not torch.equal(ens.mlp.members[0][0].weight, ens.mlp.members[1][0].weight)
+
+
+def test_train_em_emg_ensemble_trains_each_member_and_round_trips(tmp_path, capsys, scene):
+    out = tmp_path / "emg3.safetensors"
+    argv = ["train-em", "--data", str(DEMO), "--arch", "emg", "--out", str(out),
+            "--train-where", f"scene_id = '{SCENE}'", "--val-where", "scene_id = 'mug_021-0'",
+            "--members", "2", "--epochs", "2", "--json"]  # fmt: skip
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    m = summary["metrics"]
+    assert len(m["member_best_epochs"]) == 2 and "val_loss_balanced" in m["ensemble"]
+    assert {h["member"] for h in m["history"]} == {0, 1}
+    model, config, _ = load_checkpoint(out, hand="dlr2")
+    assert config.members == 2 and len(model.mlp.members) == 2
+    view_in, g, _ = scene
+    s = make_ranker(model, config).score(view_in, g)
+    assert s.shape == (len(g),) and np.all((s > 0) & (s < 1)) and s.std() > 0

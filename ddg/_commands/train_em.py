@@ -43,6 +43,8 @@ class TrainEm:
     """L2 penalty (default: em1-em3 0, the paper states none; emg 1e-4)."""
     max_views: int = 6
     """emg with --views all: kept views each training grasp is paired with."""
+    members: int = 1
+    """emg: MLPs trained independently on the same features and averaged (a deep ensemble)."""
     stream: bool = False
     """Read the store while training (bounded memory: 64 (scene, view) blocks at a time,
     shuffled across shards; ddg.em.StoreStream) instead of loading every view's image (em1-em3)
@@ -125,7 +127,7 @@ class TrainEm:
         from ddg.hands import load_hand
 
         val_root = self.val_data or self.data
-        model = EMG(EMGConfig.for_hand(load_hand(self.hand)))
+        model = EMG(EMGConfig.for_hand(load_hand(self.hand), members=self.members))
         progress = not self.json
         if self.stream:
             train = emg_stream(model, self.data, self.train_where, self.views, self.max_views,
@@ -140,6 +142,6 @@ class TrainEm:
                            weight_decay=1e-4 if self.weight_decay is None else self.weight_decay,
                            patience=self.patience, seed=self.seed, progress=progress)  # fmt: skip
         meta = self._meta(len(train), val_root, len(val), result.metrics(),
-                          max_views=self.max_views)  # fmt: skip
+                          max_views=self.max_views, members=self.members)  # fmt: skip
         path = save_checkpoint(self.out, result.model, result.model.config, meta)
         return self._report(path, meta, result.best_epoch)

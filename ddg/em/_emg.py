@@ -72,12 +72,17 @@ class EMGConfig:
     """MLP widths."""
     dropout: float = 0.2
     """Dropout after each hidden layer."""
+    members: int = 1
+    """MLPs trained independently (own initialisation, balancing draws and dropout) whose
+    success probabilities are averaged: a deep ensemble. 1 = a single MLP."""
     arch: str = "emg"
     preset: str = "lite"
 
     def __post_init__(self) -> None:
         if self.link_points < 1 or self.palm_points < 1 or not self.hidden:
             raise ConfigError("link_points, palm_points and hidden must be positive")
+        if not 1 <= self.members <= 32:
+            raise ConfigError(f"members {self.members} must be in 1..32")
         if any(not 0 <= w < self.n_waypoints for w in self.approach_waypoints):
             raise ConfigError(f"approach_waypoints {self.approach_waypoints} outside 0..9")
         object.__setattr__(self, "joint_names", tuple(self.joint_names))
@@ -215,6 +220,29 @@ def _matrix_to_quat(R: torch.Tensor) -> torch.Tensor:
                            dtype=R.dtype)  # fmt: skip
 
 
+def _mlp(n_in: int, config: EMGConfig) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    width = n_in
+    for h in config.hidden:
+        layers += [nn.Linear(width, h), nn.ReLU(inplace=True), nn.Dropout(config.dropout)]
+        width = h
+    layers.append(nn.Linear(width, 2))
+    return nn.Sequential(*layers)
+
+
+class MemberMean(nn.Module):
+    """An ensemble's output: the log of its members' mean class probabilities (logits whose
+    softmax is that mean), differentiable for GA."""
+
+    def __init__(self, members: list[nn.Module]) -> None:
+        super().__init__()
+        self.members = nn.ModuleList(members)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        logp = torch.stack([F.log_softmax(m(x), -1) for m in self.members])
+        return torch.logsumexp(logp, 0) - float(np.log(len(self.members)))
+
+
 class EMG(nn.Module):
     """EM-G (see the module docstring). ``forward(view, grasp)`` → (M, 2) logits."""
 
@@ -235,13 +263,8 @@ class EMG(nn.Module):
         self.register_buffer("q_span", torch.clamp(upper - lower, min=1e-6))
         n_points = len(pts) + len(config.approach_waypoints) * int(len(self.palm_rows))
         self.n_features = 3 * n_points + self.hand.n_joints + config.n_types + 9
-        layers: list[nn.Module] = []
-        width = self.n_features
-        for h in config.hidden:
-            layers += [nn.Linear(width, h), nn.ReLU(inplace=True), nn.Dropout(config.dropout)]
-            width = h
-        layers.append(nn.Linear(width, 2))
-        self.mlp = nn.Sequential(*layers)
+        mlps = [_mlp(self.n_features, config) for _ in range(config.members)]
+        self.mlp = mlps[0] if config.members == 1 else MemberMean(mlps)
 
     def world_waypoints(self, view: EMGView, grasp: torch.Tensor) -> torch.Tensor:
         """Camera-frame grasp vectors (M, G) → world waypoints (M, W, 7 + D), differentiable."""

@@ -31,7 +31,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ddg.em._emg import EMG, EMGInput, emg_view
+from ddg.em._emg import EMG, EMGInput, MemberMean, emg_view
 from ddg.em._sampling import SamplingPolicy
 from ddg.em._sources import SampleTags
 from ddg.em._stream import BlockInput, StoreStream
@@ -172,10 +172,18 @@ class EMGTrainResult:
     model: EMG
     history: list[dict] = field(default_factory=list)
     best_epoch: int = 0
+    best_epochs: list[int] = field(default_factory=list)
+    """Each member's best epoch (one entry for a single MLP)."""
+    ensemble: dict | None = None
+    """An ensemble's validation figures, assembled (None for a single MLP)."""
 
     def metrics(self) -> dict:
-        best = self.history[self.best_epoch - 1] if self.history else {}
-        return {"best_epoch": self.best_epoch, **best, "history": self.history}
+        first = [h for h in self.history if h.get("member", 0) == 0]
+        best = first[self.best_epoch - 1] if first and self.best_epoch else {}
+        out = {"best_epoch": self.best_epoch, **best, "history": self.history}
+        if self.ensemble is not None:
+            out |= {"member_best_epochs": self.best_epochs, "ensemble": self.ensemble}
+        return out
 
 
 def _balanced_loss(logits: torch.Tensor, y: torch.Tensor) -> float:
@@ -201,13 +209,13 @@ def _train_batches(train, policy: SamplingPolicy, rng, batch_size: int, seed: in
         yield X[b].float(), y[b]
 
 
-def _fit_batches(model: EMG, opt: torch.optim.Optimizer, batches) -> tuple[float, int]:
+def _fit_batches(mlp, opt: torch.optim.Optimizer, batches) -> tuple[float, int]:
     """One pass of Adam steps of the MLP over ``(features, labels)`` batches; returns the
     summed loss and the number of samples."""
-    model.train()
+    mlp.train()
     total, n = 0.0, 0
     for X, y in batches:
-        loss = F.cross_entropy(model.head(X), y)
+        loss = F.cross_entropy(mlp(X), y)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -216,15 +224,16 @@ def _fit_batches(model: EMG, opt: torch.optim.Optimizer, batches) -> tuple[float
 
 
 @torch.no_grad()
-def _val_logits(model: EMG, val, policy: SamplingPolicy) -> tuple[torch.Tensor, torch.Tensor]:
+def _val_logits(mlp, val, policy: SamplingPolicy) -> tuple[torch.Tensor, torch.Tensor]:
+    """Logits of an MLP (or an ensemble's MemberMean) on the validation rows, and their labels."""
     if isinstance(val, StoreStream):
         plan = val.plan(policy, train=False)
-        parts = [(model.head(b.rows), b.label) for b in val.batches(plan, 4096)]
+        parts = [(mlp(b.rows), b.label) for b in val.batches(plan, 4096)]
         return torch.cat([p[0] for p in parts]), torch.cat([p[1] for p in parts])
     vrows = policy.val_indices(val.tags)
     Xv = torch.from_numpy(val.features[vrows].astype(np.float32))
     yv = torch.from_numpy(val.tags.label[vrows].astype(np.int64))
-    lv = torch.cat([model.head(Xv[s : s + 4096]) for s in range(0, len(Xv), 4096)])
+    lv = torch.cat([mlp(Xv[s : s + 4096]) for s in range(0, len(Xv), 4096)])
     return lv, yv
 
 
@@ -247,6 +256,11 @@ def train_emg(
     features are computed while training. Adam (lr 1e-3, weight decay 1e-4) is our choice for
     this small MLP; the balancing of each epoch's rows is the paper's (``SamplingPolicy``),
     early stopping on the class-balanced validation loss (as ``train_em``, see there for why).
+
+    An ensemble (``EMGConfig.members`` > 1) trains each member on its own: seed ``seed + k``
+    for its balancing draws, batch order and dropout, its own early stopping. The features are
+    shared (they do not depend on the MLP). The history then holds every member's epochs (key
+    ``member``), and ``metrics()`` adds the assembled ensemble's validation figures.
     """
     if epochs < 1 or batch_size < 1 or lr <= 0 or patience < 1:
         raise ConfigError(
@@ -254,33 +268,54 @@ def train_emg(
             "all be positive"
         )
     policy = policy or SamplingPolicy()
+    members = list(model.mlp.members) if isinstance(model.mlp, MemberMean) else [model.mlp]
+    result = EMGTrainResult(model)
+    for k, mlp in enumerate(members):
+        hist, best_epoch = _train_mlp(mlp, train, val, epochs, batch_size, lr, weight_decay,
+                                      patience, policy, seed + k, progress,
+                                      f"EM-G member {k + 1}/{len(members)}" if len(members) > 1
+                                      else "EM-G")  # fmt: skip
+        result.history += [{**h, "member": k} for h in hist] if len(members) > 1 else hist
+        result.best_epochs.append(best_epoch)
+    result.best_epoch = result.best_epochs[0]
+    model.eval()
+    if len(members) > 1:
+        lv, yv = _val_logits(model.mlp, val, policy)
+        result.ensemble = {"val_loss_balanced": _balanced_loss(lv, yv),
+                           "val_accuracy": float((lv.argmax(1) == yv).float().mean())}  # fmt: skip
+    return result
+
+
+def _train_mlp(mlp, train, val, epochs, batch_size, lr, weight_decay, patience, policy, seed,
+               progress, name) -> tuple[list[dict], int]:  # fmt: skip
+    """Adam on one MLP with early stopping; leaves its best state loaded."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    opt = torch.optim.Adam(model.mlp.parameters(), lr=lr, weight_decay=weight_decay)
-    result = EMGTrainResult(model)
-    best, best_state, waited = math.inf, None, 0
+    opt = torch.optim.Adam(mlp.parameters(), lr=lr, weight_decay=weight_decay)
+    history: list[dict] = []
+    best, best_state, waited, best_epoch = math.inf, None, 0, 0
     for epoch in range(1, epochs + 1):
         t0 = time.perf_counter()
-        total, n = _fit_batches(model, opt, _train_batches(train, policy, rng, batch_size, seed,
-                                                          epoch))  # fmt: skip
-        model.eval()
-        lv, yv = _val_logits(model, val, policy)
+        total, n = _fit_batches(mlp, opt, _train_batches(train, policy, rng, batch_size, seed,
+                                                        epoch))  # fmt: skip
+        mlp.eval()
+        lv, yv = _val_logits(mlp, val, policy)
         vloss = _balanced_loss(lv, yv)
         acc = float(((lv.argmax(1) == yv).float()).mean())
         rec = {"epoch": epoch, "train_loss": total / max(n, 1), "val_loss_balanced": vloss,
                "val_accuracy": acc, "seconds": time.perf_counter() - t0}  # fmt: skip
-        result.history.append(rec)
+        history.append(rec)
         if progress:
             line = f"train {rec['train_loss']:.4f}  val (balanced) {vloss:.4f}  val acc {acc:.3f}"
-            print(f"EM-G epoch {epoch}: {line}  {rec['seconds']:.1f} s", flush=True)
+            print(f"{name} epoch {epoch}: {line}  {rec['seconds']:.1f} s", flush=True)
         if vloss < best - 1e-5:
-            best, best_state, waited = vloss, copy.deepcopy(model.state_dict()), 0
-            result.best_epoch = epoch
+            best, best_state, waited = vloss, copy.deepcopy(mlp.state_dict()), 0
+            best_epoch = epoch
         else:
             waited += 1
             if waited >= patience:
                 break
     if best_state is not None:
-        model.load_state_dict(best_state)
-    model.eval()
-    return result
+        mlp.load_state_dict(best_state)
+    mlp.eval()
+    return history, best_epoch

@@ -81,7 +81,22 @@ class EvaluativeModel(nn.Module):
 
     def image_features(self, image: torch.Tensor) -> torch.Tensor:
         """(B, 3, H, W) float32 EM images → the per-view features the head consumes."""
-        return self._image_branch(self.prepare_image(image))
+        return self.after_trunk(self.trunk_features(image))
+
+    def trunk_features(self, image: torch.Tensor) -> torch.Tensor:
+        """(B, 3, H, W) float32 EM images → the output of the image trunk (the conv layers that
+        an ImageNet or pre-trained weights file initialises)."""
+        return self.trunk_module()(self.prepare_image(image))
+
+    def trunk_frozen(self) -> bool:
+        """True when no parameter of the image trunk trains (and it has no batch norm to
+        update), so training can compute its output once per view instead of once per pair."""
+        params = list(self.trunk_module().parameters())
+        return (
+            bool(params)
+            and not any(p.requires_grad for p in params)
+            and not any(isinstance(m, nn.BatchNorm2d) for m in self.trunk_module().modules())
+        )
 
     def head(self, features: torch.Tensor, grasp: torch.Tensor) -> torch.Tensor:
         """Logits (M, 2) [failure, success] for features (M or 1, ...) and grasps (M, G)."""
@@ -137,8 +152,11 @@ class EM1(EvaluativeModel):
         init_weights(nn.ModuleList([self.fc6, self.fc7, self.image_fc, self.grasp_fc, self.joint]))
         self._freeze_vgg(self.features, config.frozen_image_layers)
 
-    def _image_branch(self, x: torch.Tensor) -> torch.Tensor:
-        x = torch.flatten(self.pool(self.features(x)), 1)
+    def trunk_module(self) -> nn.Module:
+        return self.features
+
+    def after_trunk(self, t: torch.Tensor) -> torch.Tensor:
+        x = torch.flatten(self.pool(t), 1)
         x = self.drop(F.relu(self.fc6(x)))
         x = self.drop(F.relu(self.fc7(x)))
         return F.relu(self.image_fc(x))
@@ -184,8 +202,11 @@ class EM2(EvaluativeModel):
             m.eval()  # frozen batch-norm statistics stay fixed
         return self
 
-    def _image_branch(self, x: torch.Tensor) -> torch.Tensor:
-        return self.trunk(x)
+    def trunk_module(self) -> nn.Module:
+        return self.trunk
+
+    def after_trunk(self, t: torch.Tensor) -> torch.Tensor:
+        return t
 
     def _head(self, f: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
         x = f + F.relu(self.grasp_fc(g))[:, :, None, None]
@@ -227,8 +248,11 @@ class EM3(EvaluativeModel):
         init_weights(nn.ModuleList([self.traj, self.joint]))
         self._freeze_vgg(self.features, config.frozen_image_layers)
 
-    def _image_branch(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.flatten(F.adaptive_avg_pool2d(self.features(x), 1), 1)
+    def trunk_module(self) -> nn.Module:
+        return self.features
+
+    def after_trunk(self, t: torch.Tensor) -> torch.Tensor:
+        return torch.flatten(F.adaptive_avg_pool2d(t, 1), 1)
 
     def _head(self, f: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
         c = self.config

@@ -7,6 +7,7 @@ The sampling policy reads only the tags, so sources expose them without loading 
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -89,6 +90,15 @@ class ArraySource(Dataset):
         i = int(i)
         meta = {"outcome": str(self.tags.outcome[i]), "gm": str(self.tags.gm[i])}
         return self.images[self.image_index[i]], self.grasps[i], self.labels[i], meta
+
+    def with_images(self, images: torch.Tensor) -> ArraySource:
+        """The same samples over other per-view arrays, row for row (e.g. the outputs of a
+        frozen image trunk, which need not have 3 channels)."""
+        if len(images) != len(self.images):
+            raise ConfigError(f"{len(images)} per-view rows for {len(self.images)} images")
+        out = copy.copy(self)
+        out.images = images
+        return out
 
     def subset(self, rows) -> ArraySource:
         """The samples at ``rows`` (sharing the image array)."""

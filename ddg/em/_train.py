@@ -128,6 +128,30 @@ def _norm(i_mean: torch.Tensor, i_std: torch.Tensor, grasps: torch.Tensor) -> In
     )  # fmt: skip
 
 
+class _FromTrunk(torch.nn.Module):
+    """An EM from its frozen trunk's output on: ``forward(trunk output, grasp)``."""
+
+    def __init__(self, model: EvaluativeModel) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, t: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+        return self.model.head(self.model.after_trunk(t), g)
+
+
+def _trunk_outputs(model: EvaluativeModel, source: ArraySource, batch: int = 64) -> ArraySource:
+    """``source`` with each view's image replaced by the frozen trunk's output on it: computed
+    once for the whole training instead of once per pair and epoch (the trunk has no dropout or
+    batch norm, so training and evaluation modes give the same output)."""
+    dev = next(model.parameters()).device
+    with torch.no_grad():
+        out = [
+            model.trunk_features(source.images[i : i + batch].to(dev)).cpu()
+            for i in range(0, len(source.images), batch)
+        ]
+    return source.with_images(torch.cat(out))
+
+
 class _StreamLoader:
     """A stream plan's batches as (image, grasp, label) triples; iterable again (validation
     reads the same plan every epoch, in order)."""
@@ -212,6 +236,7 @@ def train_em(
     device: str | torch.device = "cpu",
     num_workers: int = 0,
     progress: bool = True,
+    cache_trunk: bool = True,
 ) -> TrainResult:
     """Train an EM with the paper's recipe and return the best-validation-loss model.
 
@@ -236,6 +261,10 @@ def train_em(
             layer is frozen: the paper froze VGG's conv layers because they came pre-trained
             (section "Evaluative Model Architecture"); frozen random layers would be a fixed
             random projection that discards the image.
+        cache_trunk: when the image trunk is frozen (EM1's 13 pre-trained conv layers) and both
+            sources are in memory, compute its output once per view and train the rest on it.
+            The result equals training without the cache (up to float rounding); it is the
+            difference between minutes and hours on a CPU.
 
     Under an initialised ``torch.distributed`` process group the model is wrapped in
     DistributedDataParallel and each rank takes every world_size-th row of an epoch.
@@ -280,8 +309,20 @@ def train_em(
     torch.manual_seed(seed)
     dist, rank, world = _dist()
     net = model
+    cached = (
+        cache_trunk
+        and model.trunk_frozen()
+        and isinstance(train_source, ArraySource)
+        and isinstance(val_source, ArraySource)
+    )
+    if cached:
+        log.info("image trunk frozen: its output is computed once per view")
+        model.eval()
+        train_source = _trunk_outputs(model, train_source)
+        val_source = _trunk_outputs(model, val_source)
+        net = _FromTrunk(model)
     if dist is not None:
-        net = torch.nn.parallel.DistributedDataParallel(model)
+        net = torch.nn.parallel.DistributedDataParallel(net)
     params = [p for p in model.parameters() if p.requires_grad]
     opt = torch.optim.SGD(params, lr=lr, momentum=momentum, weight_decay=weight_decay)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=lr_halve_every, gamma=0.5)
