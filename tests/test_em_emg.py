@@ -163,14 +163,28 @@ def test_train_em_emg_ensemble_trains_each_member_and_round_trips(tmp_path, caps
     out = tmp_path / "emg3.safetensors"
     argv = ["train-em", "--data", str(DEMO), "--arch", "emg", "--out", str(out),
             "--train-where", f"scene_id = '{SCENE}'", "--val-where", "scene_id = 'mug_021-0'",
-            "--members", "2", "--epochs", "2", "--json"]  # fmt: skip
+            "--members", "2", "--rank-weight", "0.5", "--epochs", "2", "--json"]  # fmt: skip
     assert main(argv) == 0
     summary = json.loads(capsys.readouterr().out)
     m = summary["metrics"]
     assert len(m["member_best_epochs"]) == 2 and "val_loss_balanced" in m["ensemble"]
     assert {h["member"] for h in m["history"]} == {0, 1}
+    assert all(h["train_rank_loss"] > 0 for h in m["history"])
     model, config, _ = load_checkpoint(out, hand="dlr2")
     assert config.members == 2 and len(model.mlp.members) == 2
     view_in, g, _ = scene
     s = make_ranker(model, config).score(view_in, g)
     assert s.shape == (len(g),) and np.all((s > 0) & (s < 1)) and s.std() > 0
+
+
+def test_ranking_loss_pass_lowers_the_ranking_loss_of_a_block(model):
+    from ddg.em._emg_train import _rank_pass
+
+    s = emg_samples(model, DEMO, f"scene_id = '{SCENE}'", "all", max_views=2, progress=False)
+    assert len(np.unique(s.group)) == 2 and s.tags.label.any() and not s.tags.label.all()
+    torch.manual_seed(0)
+    mlp = EMG(EMGConfig.for_hand(load_hand("dlr2"), dropout=0.0)).mlp
+    opt = torch.optim.Adam(mlp.parameters(), lr=1e-3)
+    rng = np.random.default_rng(0)
+    losses = [_rank_pass(mlp, opt, s, rng, 1.0, per_step=1) for _ in range(20)]
+    assert losses[-1] < 0.8 * losses[0]

@@ -45,6 +45,9 @@ class TrainEm:
     """emg with --views all: kept views each training grasp is paired with."""
     members: int = 1
     """emg: MLPs trained independently on the same features and averaged (a deep ensemble)."""
+    rank_weight: float = 0.0
+    """emg: weight of a within-view ranking loss (top-one softmax over the candidates one view
+    saw) added each epoch to the classification loss (0 = off)."""
     stream: bool = False
     """Read the store while training (bounded memory: 64 (scene, view) blocks at a time,
     shuffled across shards; ddg.em.StoreStream) instead of loading every view's image (em1-em3)
@@ -140,8 +143,10 @@ class TrainEm:
         result = train_emg(model, train, val, epochs=self.epochs, batch_size=self.batch_size,
                            lr=1e-3 if self.lr is None else self.lr,
                            weight_decay=1e-4 if self.weight_decay is None else self.weight_decay,
-                           patience=self.patience, seed=self.seed, progress=progress)  # fmt: skip
+                           patience=self.patience, seed=self.seed, progress=progress,
+                           rank_weight=self.rank_weight)  # fmt: skip
         meta = self._meta(len(train), val_root, len(val), result.metrics(),
-                          max_views=self.max_views, members=self.members)  # fmt: skip
+                          max_views=self.max_views, members=self.members,
+                          rank_weight=self.rank_weight)  # fmt: skip
         path = save_checkpoint(self.out, result.model, result.model.config, meta)
         return self._report(path, meta, result.best_epoch)

@@ -48,6 +48,9 @@ class EMGSamples:
     tags: SampleTags
     grasp_id: np.ndarray  # (N,) int64
     scene_id: np.ndarray  # (N,) str
+    group: np.ndarray | None = None
+    """(N,) int64: the (scene, view) block each pair belongs to: the candidates one view saw,
+    which the ranking loss compares with one another."""
 
     def __len__(self) -> int:
         return len(self.features)
@@ -74,7 +77,7 @@ def emg_samples(
     if pairing not in ("paired", "all"):
         raise ConfigError(f"unknown pairing {pairing!r}; known: paired, all")
     rng = np.random.default_rng(seed)
-    feats, outcome, gm, gids, sids = [], [], [], [], []
+    feats, outcome, gm, gids, sids, groups = [], [], [], [], [], []
     with Dataset.open(root) as ds:
         cols = ["grasp_id", "scene_id", "view_id", "grasp_type", "outcome", "gm"]
         rows = ds.grasps(where=where, columns=cols, order_by="grasp_id").to_pydict()
@@ -112,6 +115,7 @@ def emg_samples(
                 with torch.no_grad():
                     f = model.features(ev, torch.as_tensor(g, dtype=torch.float32))
                 feats.append(f.numpy().astype(np.float16))
+                groups.append(np.full(len(sel), len(groups), np.int64))
                 for j in sel.tolist():
                     i = idx[j]
                     outcome.append(rows["outcome"][i])
@@ -124,7 +128,7 @@ def emg_samples(
             bar.close()
     return EMGSamples(np.concatenate(feats), SampleTags(np.asarray(outcome, str),
                       np.asarray(gm, str)), np.asarray(gids, np.int64),
-                      np.asarray(sids, str))  # fmt: skip
+                      np.asarray(sids, str), np.concatenate(groups))  # fmt: skip
 
 
 class EMGFeatures:
@@ -223,6 +227,36 @@ def _fit_batches(mlp, opt: torch.optim.Optimizer, batches) -> tuple[float, int]:
     return total, n
 
 
+def _rank_pass(mlp, opt, train: EMGSamples, rng, weight: float, per_step: int = 16) -> float:
+    """One pass of the within-view ranking loss over every (scene, view) block that has both a
+    success and a failure: the cross-entropy between the softmax of the block's success margins
+    (logit success − logit failure) and the uniform distribution over its successes (a
+    ListNet-style top-one loss). Every candidate of the block takes part, table collisions
+    included, as in the evaluation. ``per_step`` blocks per Adam step; returns the mean loss."""
+    y = train.tags.label
+    order = np.argsort(train.group, kind="stable")
+    blocks = np.split(order, np.flatnonzero(np.diff(train.group[order])) + 1)
+    blocks = [b for b in blocks if 0 < y[b].sum() < len(b)]
+    blocks = [blocks[i] for i in rng.permutation(len(blocks))]
+    X = torch.from_numpy(train.features)
+    mlp.train()
+    total = 0.0
+    for s in range(0, len(blocks), per_step):
+        part = blocks[s : s + per_step]
+        logits = mlp(X[np.concatenate(part)].float())
+        margin = (logits[:, 1] - logits[:, 0]).split([len(b) for b in part])
+        loss = 0.0
+        for m, b in zip(margin, part, strict=True):
+            t = torch.as_tensor(y[b], dtype=torch.float32)
+            loss = loss - (t / t.sum() * F.log_softmax(m, 0)).sum()
+        loss = loss / len(part)
+        opt.zero_grad()
+        (weight * loss).backward()
+        opt.step()
+        total += float(loss) * len(part)
+    return total / max(len(blocks), 1)
+
+
 @torch.no_grad()
 def _val_logits(mlp, val, policy: SamplingPolicy) -> tuple[torch.Tensor, torch.Tensor]:
     """Logits of an MLP (or an ensemble's MemberMean) on the validation rows, and their labels."""
@@ -249,6 +283,7 @@ def train_emg(
     policy: SamplingPolicy | None = None,
     seed: int = 0,
     progress: bool = True,
+    rank_weight: float = 0.0,
 ) -> EMGTrainResult:
     """Train EM-G's MLP with Adam; returns the best-val-loss model.
 
@@ -261,18 +296,24 @@ def train_emg(
     for its balancing draws, batch order and dropout, its own early stopping. The features are
     shared (they do not depend on the MLP). The history then holds every member's epochs (key
     ``member``), and ``metrics()`` adds the assembled ensemble's validation figures.
+
+    ``rank_weight`` > 0 adds, after each epoch's classification pass, a pass of a within-view
+    ranking loss (:func:`_rank_pass`): the evaluation picks the top candidate among those one
+    view saw, which a per-grasp loss optimises only indirectly. Precomputed samples only.
     """
-    if epochs < 1 or batch_size < 1 or lr <= 0 or patience < 1:
+    if epochs < 1 or batch_size < 1 or lr <= 0 or patience < 1 or rank_weight < 0:
         raise ConfigError(
             f"epochs {epochs}, batch_size {batch_size}, lr {lr} and patience {patience} must "
-            "all be positive"
+            f"all be positive, rank_weight {rank_weight} not negative"
         )
+    if rank_weight and getattr(train, "group", None) is None:
+        raise ConfigError("rank_weight needs precomputed EMGSamples (with their view groups)")
     policy = policy or SamplingPolicy()
     members = list(model.mlp.members) if isinstance(model.mlp, MemberMean) else [model.mlp]
     result = EMGTrainResult(model)
     for k, mlp in enumerate(members):
         hist, best_epoch = _train_mlp(mlp, train, val, epochs, batch_size, lr, weight_decay,
-                                      patience, policy, seed + k, progress,
+                                      patience, policy, seed + k, progress, rank_weight,
                                       f"EM-G member {k + 1}/{len(members)}" if len(members) > 1
                                       else "EM-G")  # fmt: skip
         result.history += [{**h, "member": k} for h in hist] if len(members) > 1 else hist
@@ -287,7 +328,7 @@ def train_emg(
 
 
 def _train_mlp(mlp, train, val, epochs, batch_size, lr, weight_decay, patience, policy, seed,
-               progress, name) -> tuple[list[dict], int]:  # fmt: skip
+               progress, rank_weight, name) -> tuple[list[dict], int]:  # fmt: skip
     """Adam on one MLP with early stopping; leaves its best state loaded."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -298,12 +339,15 @@ def _train_mlp(mlp, train, val, epochs, batch_size, lr, weight_decay, patience, 
         t0 = time.perf_counter()
         total, n = _fit_batches(mlp, opt, _train_batches(train, policy, rng, batch_size, seed,
                                                         epoch))  # fmt: skip
+        rank = _rank_pass(mlp, opt, train, rng, rank_weight) if rank_weight else None
         mlp.eval()
         lv, yv = _val_logits(mlp, val, policy)
         vloss = _balanced_loss(lv, yv)
         acc = float(((lv.argmax(1) == yv).float()).mean())
         rec = {"epoch": epoch, "train_loss": total / max(n, 1), "val_loss_balanced": vloss,
                "val_accuracy": acc, "seconds": time.perf_counter() - t0}  # fmt: skip
+        if rank is not None:
+            rec["train_rank_loss"] = rank
         history.append(rec)
         if progress:
             line = f"train {rec['train_loss']:.4f}  val (balanced) {vloss:.4f}  val acc {acc:.3f}"
