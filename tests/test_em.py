@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -249,3 +251,16 @@ def test_frozen_trunk_cache_trains_as_without_it(tiny_source):
         assert ra.val_loss == pytest.approx(rb.val_loss, rel=1e-4)
     sa, sb = a.model.state_dict(), b.model.state_dict()
     assert all(torch.allclose(sa[k], sb[k], atol=1e-5) for k in sa)
+
+
+def test_upright_turns_the_stored_image_before_the_trunk():
+    cfg = EMConfig(arch="em1", preset="lite")
+    plain = build_model(cfg).eval()
+    turned = build_model(dataclasses.replace(cfg, upright=True)).eval()
+    ramp = torch.linspace(0, 1, 224)[:, None].expand(224, 224)  # a table-to-top gradient
+    x, g = ramp.expand(2, 3, 224, 224).contiguous(), torch.rand(2, 280)
+    with torch.no_grad():
+        assert torch.allclose(turned(x, g), plain(x.flip(-2, -1), g), atol=1e-5)
+        a, b = turned.image_features(x), plain.image_features(x)
+        assert (a - b).abs().max() > 1e-2 * b.abs().max()
+    assert EMConfig.from_dict(turned.config.to_dict()).upright

@@ -94,6 +94,12 @@ class EMConfig:
     """Dropout probability after each hidden FC layer (the paper's 0.5)."""
     frozen_image_layers: int = -1
     """Leading image-backbone layers kept frozen (-1 = arch default: EM1 13 conv layers, else 0)."""
+    upright: bool = False
+    """Turn the EM image by 180° before the trunk. Stored EM images are in the DDG PNG's
+    orientation, both axes flipped (``ddg.sensing.em_image_from_ddg``); a pre-trained trunk
+    (ImageNet, or ``ddg pretrain-trunk`` on ``em_image`` of the camera's frame) learnt upright
+    images, so ``train_em`` sets this when it loads backbone weights. False for a random trunk
+    (a fixed turn changes nothing it could learn) and for checkpoints written before it."""
     hand: str = "dlr2"
     """Name of the hand whose waypoints the grasp vector holds."""
     joint_names: tuple[str, ...] = ()

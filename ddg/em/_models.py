@@ -64,6 +64,8 @@ class EvaluativeModel(nn.Module):
             raise ConfigError(
                 f"EM image batch has shape {tuple(image.shape)}; expected (B, 3, H, W)"
             )
+        if self.config.upright:
+            image = image.flip(-2, -1)
         s = self.config.image_size
         if image.shape[-2:] != (s, s):
             image = F.interpolate(

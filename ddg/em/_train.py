@@ -301,6 +301,9 @@ def train_em(
     if model is None and backbone_weights is None and config.frozen_image_layers:
         log.info("no backbone weights: training all image layers (freezing only pre-trained ones)")
         config = dataclasses.replace(config, frozen_image_layers=0)
+    if model is None and backbone_weights is not None and not config.upright:
+        log.info("backbone weights: the EM image is turned upright before the trunk")
+        config = dataclasses.replace(config, upright=True)
     if model is None:
         model = build_model(config, backbone_weights, seed=seed)
     else:
