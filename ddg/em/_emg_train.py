@@ -253,7 +253,7 @@ def _rank_pass(mlp, opt, train: EMGSamples, rng, weight: float, per_step: int = 
         opt.zero_grad()
         (weight * loss).backward()
         opt.step()
-        total += float(loss) * len(part)
+        total += loss.item() * len(part)
     return total / max(len(blocks), 1)
 
 
