@@ -17,6 +17,7 @@ from ddg._commands.eval_gea import EvalGea
 from ddg._commands.eval_gm import EvalGm
 from ddg._commands.generate import Generate
 from ddg._commands.objects import Objects
+from ddg._commands.pretrain_trunk import PretrainTrunk
 from ddg._commands.propose import Propose
 from ddg._commands.record import Record
 from ddg._commands.scene import SceneCommand
@@ -34,6 +35,7 @@ Command = Union[  # noqa: UP007 (tyro reads the Annotated members of a typing.Un
     Annotated[EvalGm, tyro.conf.subcommand("eval-gm")],
     Annotated[Generate, tyro.conf.subcommand("generate")],
     Annotated[Objects, tyro.conf.subcommand("objects")],
+    Annotated[PretrainTrunk, tyro.conf.subcommand("pretrain-trunk")],
     Annotated[Propose, tyro.conf.subcommand("propose")],
     Annotated[Record, tyro.conf.subcommand("record")],
     Annotated[SceneCommand, tyro.conf.subcommand("scene")],

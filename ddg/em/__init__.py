@@ -12,6 +12,10 @@ for any loaded checkpoint.
 Training reads a store into memory (``ddg.em._store_source.store_source``, ``emg_samples``) or
 streams it with bounded memory (``StoreStream``, ``emg_stream``); ``train_em`` and ``train_emg``
 take either.
+
+Without ImageNet weights, ``pretrain_trunk`` pre-trains the VGG-16 / ResNet-50 trunks on
+rendered depth views (``render_pretrain_set``); ``shipped_trunk(arch, preset)`` is the shipped
+file to pass as ``backbone_weights``.
 """
 
 from ddg.em._checkpoint import (
@@ -33,6 +37,8 @@ from ddg.em._inputs import (
     to_world_frame,
 )
 from ddg.em._models import EM1, EM2, EM3, EvaluativeModel, build_model
+from ddg.em._pretrain import TRUNK_ARCHS, PretextNet, pretrain_trunk, shipped_trunk
+from ddg.em._pretrain_data import PretrainSetConfig, render_pretrain_set
 from ddg.em._ranker import EMRanker, ViewFeatures
 from ddg.em._sampling import BALANCE_MODES, SamplingPolicy
 from ddg.em._shipped import CHECKPOINT_SUFFIXES, SHIPPED_DIR, find_checkpoints, shipped_checkpoint
@@ -64,6 +70,7 @@ __all__ = [
     "N_TYPES",
     "N_WAYPOINTS",
     "OUTCOMES",
+    "TRUNK_ARCHS",
     "PRESETS",
     "ArraySource",
     "EMConfig",
@@ -71,6 +78,8 @@ __all__ = [
     "EpochRecord",
     "EvaluativeModel",
     "InputNorm",
+    "PretextNet",
+    "PretrainSetConfig",
     "SampleTags",
     "SamplingPolicy",
     "StoreStream",
@@ -83,6 +92,9 @@ __all__ = [
     "emg_stream",
     "emg_view",
     "make_ranker",
+    "pretrain_trunk",
+    "render_pretrain_set",
+    "shipped_trunk",
     "train_emg",
     "fit_input_norm",
     "grasp_vector",

@@ -213,6 +213,33 @@ class DepthRenderer:
         depth = np.where((z >= intr.near) & (z <= intr.far), z, np.float32(0.0))
         return DepthFrame(depth, labels, view, self.labels)
 
+    def hit_normals(
+        self, view: View, rows: np.ndarray | None = None, cols: np.ndarray | None = None
+    ) -> np.ndarray:
+        """World-frame unit normals of the triangles ``view``'s rays hit, (H, W, 3) float32.
+
+        ``rows`` (h,) and ``cols`` (w,) pick a pixel grid (e.g. ``crop_source_pixels``), giving
+        (h, w, 3) and casting only those rays. The face normal follows the mesh's winding (it is
+        not turned toward the camera); pixels whose ray hits nothing are 0; no sensor noise.
+        """
+        if not isinstance(view, View):
+            raise SensingError(f"hit_normals needs a View; got {type(view).__name__}")
+        rays = self.world_rays(view)
+        if rows is not None or cols is not None:
+            h, w = view.intrinsics.shape
+            rows = np.arange(h) if rows is None else np.asarray(rows)
+            cols = np.arange(w) if cols is None else np.asarray(cols)
+            inside = [
+                a.min(initial=0) >= 0 and a.max(initial=0) < n for a, n in ((rows, h), (cols, w))
+            ]
+            if not all(inside):
+                raise SensingError(f"hit_normals rows/cols must lie in the {w}x{h} image")
+            rays = np.ascontiguousarray(rays[np.ix_(rows, cols)])
+        hit = self._scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.nthreads)
+        n = hit["primitive_normals"].numpy().astype(np.float32, copy=True)
+        n[~np.isfinite(hit["t_hit"].numpy())] = 0.0
+        return n
+
     def _apply_noise(self, z, rays, hit, view, rng) -> np.ndarray:
         nm = self.noise
         n = hit["primitive_normals"].numpy()
