@@ -1,26 +1,36 @@
 #!/usr/bin/env bash
 # Re-create the shipped evaluators and their figures (ddg/em/checkpoints/README.md):
-# GM1 data for val / train / test objects, EM-G (the default) trained with multi-view pairing,
-# and the paper's evaluation on test cases of test objects (ddg eval-gea).
+# GM1 data for val / train objects, the pre-trained image trunks, EM-G (the default) chosen on
+# validation among recipes trained on the same features, EM1 lite on a pre-trained trunk, the
+# trunk comparison on validation data, and the paper's evaluation on test cases of test objects
+# (ddg eval-gea).
 #
 #   scripts/make_shipped_em.sh [OUT_DIR] [WORKERS] [TRAIN_SCENES]
-#       (defaults: out/em_data, 2 workers, 700 train scenes)
+#       (defaults: out/em_data, 2 workers, 155 train scenes: the shipped models' data)
 #
-# Every step resumes: re-running skips the scenes and test cases already done. On this
-# project's 2-core machine generation runs at 7-11 grasps/s (about 10 s a scene), EM-G's
-# features and training take about 10 minutes, the evaluation about 20 minutes.
+# Every step resumes: re-running skips the scenes, views, epochs and test cases already done.
+# On this project's 2-core machine generation runs at 4-9 grasps/s (10-25 s a scene, slower
+# while other jobs run), EM-G's features and its variants take about 15 minutes, EM1's
+# training about 15 minutes, the evaluation about 25 minutes.
 set -euo pipefail
 OUT=${1:-out/em_data}
 WORKERS=${2:-2}
-TRAIN_SCENES=${3:-700}
+TRAIN_SCENES=${3:-155}
 DDG=${DDG:-.venv/bin/ddg}
-CKPT=ddg/em/checkpoints/emg.safetensors
+PY=${PY:-.venv/bin/python}
+CK=ddg/em/checkpoints
 
-$DDG generate --out "$OUT/val" --split val --scenes 30 --workers "$WORKERS" --no-record
+$DDG generate --out "$OUT/val" --split val --scenes 60 --workers "$WORKERS" --no-record
 $DDG generate --out "$OUT/train" --split train --scenes "$TRAIN_SCENES" --workers "$WORKERS" \
   --no-record
-$DDG train-em --data "$OUT/train" --val-data "$OUT/val" --arch emg --views all --max-views 6 \
-  --train-where "split = 'train'" --val-where "split = 'val'" --epochs 30 --patience 5 \
-  --out "$CKPT"
+scripts/make_trunks.sh "$OUT/pretrain"
+$PY scripts/select_emg.py --train "$OUT/train" --val "$OUT/val" \
+  --out "$OUT/select_emg.json" --save "$CK/emg.safetensors"
+$DDG train-em --data "$OUT/train" --val-data "$OUT/val" --arch em1 --preset lite --views all \
+  --backbone-weights "$CK/trunks/vgg16_lite.safetensors" --lr 0.001 --epochs 20 --patience 4 \
+  --out "$CK/em1_lite.safetensors"
+$PY scripts/compare_trunks.py --train "$OUT/train" --val "$OUT/val" --arch em1 \
+  --train-scenes 100 --views paired all --out "$OUT/trunks_em1.json"
 $DDG eval-gea --n-cases 300 --full-cases 30 --workers "$WORKERS" \
-  --em EMG="$CKPT" --em V3=ddg/em/checkpoints/em1_lite.safetensors --out "$OUT/eval_gea"
+  --em EMG="$CK/emg.safetensors" --em V3="$CK/em1_lite.safetensors" --tune SA1 --tune-em EMG \
+  --out "$OUT/eval_gea"

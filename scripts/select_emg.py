@@ -10,7 +10,9 @@ multi-view pairing) and stops early on the same validation store; test objects a
         --out out/em_data/select_emg.json
 
 Prints one line per variant (top-grasp successes of the val cases in EM-G order and in GM1
-order, ROC AUC over the cases' grasps, best epochs, seconds) and writes them as JSON.
+order, ROC AUC over the cases' grasps, best epochs, seconds) and writes them as JSON. With
+``--save CKPT`` the variant with the most top-grasp successes (ties: the higher AUC) is written
+as a checkpoint, its sidecar naming the data, the recipe and this comparison.
 """
 
 from __future__ import annotations
@@ -24,9 +26,9 @@ import numpy as np
 import torch
 
 from ddg.data import Dataset
-from ddg.em import EMG, EMGConfig, emg_samples, grasp_vector, train_emg
+from ddg.em import EMG, EMGConfig, emg_samples, grasp_vector, save_checkpoint, train_emg
 from ddg.em._emg import EMGInput, emg_view
-from ddg.em._store_source import in_view_frame
+from ddg.em._store_source import in_view_frame, index_hash
 from ddg.eval._em_quality import roc_auc
 from ddg.hands import load_hand
 
@@ -84,6 +86,7 @@ def main() -> None:
     p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path)
+    p.add_argument("--save", type=Path, help="write the chosen variant's checkpoint here")
     args = p.parse_args()
     hand = load_hand("dlr2")
     base = EMG(EMGConfig.for_hand(hand))
@@ -91,6 +94,7 @@ def main() -> None:
     train = emg_samples(base, args.train, "split = 'train'", "all", args.max_views, args.seed)
     val = emg_samples(base, args.val, "split = 'val'", "paired")
     cases = val_cases(base, args.val)
+    models = {}
     out = {"train_pairs": len(train), "train_scenes": len(np.unique(train.scene_id)),
            "features_s": round(time.perf_counter() - t0, 1), "variants": {}}  # fmt: skip
     print(f"{out['train_scenes']} train scenes, {len(train)} pairs, {len(cases)} val cases")
@@ -103,9 +107,23 @@ def main() -> None:
         row = {**score_cases(model, cases), "best_epochs": r.best_epochs,
                "seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
         out["variants"][name] = row
+        models[name] = (model, r, kw)
         print(f"{name}: {json.dumps(row)}", flush=True)
         if args.out:
             args.out.write_text(json.dumps(out, indent=2))
+    if args.save:
+        best = max(out["variants"], key=lambda n: (out["variants"][n]["top_em"],
+                                                  out["variants"][n]["roc_auc"]))  # fmt: skip
+        model, r, kw = models[best]
+        meta = {"index_hash": index_hash(args.train, "split = 'train'"),
+                "train": {"data": str(args.train), "where": "split = 'train'", "rows": len(train),
+                          "views": "all", "max_views": args.max_views, "seed": args.seed,
+                          "members": model.config.members, **kw},
+                "val": {"data": str(args.val), "where": "split = 'val'", "rows": len(val)},
+                "chosen_by": {"script": "scripts/select_emg.py", "variant": best, **out},
+                "metrics": r.metrics()}  # fmt: skip
+        path = save_checkpoint(args.save, model, model.config, meta)
+        print(f"chose {best!r}; wrote {path}")
 
 
 if __name__ == "__main__":
