@@ -68,7 +68,8 @@ class SamplingPolicy:
 
     def train_indices(self, tags: SampleTags, rng: np.random.Generator) -> np.ndarray:
         """(K,) int64 training rows for one epoch, shuffled (repeats where over-sampled)."""
-        parts = [self._group(tags, g, rng) for g in sorted(set(tags.gm.tolist()))]
+        # np.unique, not set(tolist()): no Python str per sample (2.4M of them at the paper's scale)
+        parts = [self._group(tags, str(g), rng) for g in np.unique(tags.gm)]
         out = np.concatenate(parts) if parts else np.zeros(0, np.int64)
         return rng.permutation(out)
 
