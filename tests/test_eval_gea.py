@@ -16,9 +16,11 @@ from ddg.em import SHIPPED_DIR
 from ddg.errors import ConfigError
 from ddg.eval import (
     GEAConfig,
+    MeanScorer,
     Variant,
     dominance_edges,
     em_variant,
+    ensemble_variant,
     gea_evaluation,
     gm_variant,
     mcnemar_p,
@@ -198,3 +200,32 @@ def test_bad_settings_are_one_config_error(tmp_path):
     assert main(["eval-gea", "--out", str(tmp_path / "x"), "--em", "V4"]) == 2
     assert main(["eval-gea", "--out", str(tmp_path / "x"), "--tune", "GA1"]) == 2
     assert not Path(tmp_path / "x" / "cases.jsonl").exists()
+
+
+def test_an_ensemble_averages_probabilities_or_logits_of_its_members():
+    a, b = np.array([0.9, 0.2, 0.5]), np.array([0.5, 0.2, 0.99])
+    members = [lambda case, props, p=p: p for p in (a, b)]
+    np.testing.assert_allclose(MeanScorer(members, "prob")(None, None), [0.7, 0.2, 0.745])
+    logit = MeanScorer(members, "logit")(None, None)
+    z = (np.log(a / (1 - a)) + np.log(b / (1 - b))) / 2
+    np.testing.assert_allclose(logit, 1 / (1 + np.exp(-z)))
+    assert logit[2] > 0.745 and logit[0] > 0.7  # a sure member weighs more under logits
+    with pytest.raises(ConfigError, match="at least two"):
+        MeanScorer(members[:1])
+    with pytest.raises(ConfigError, match="combine"):
+        MeanScorer(members, "median")
+
+
+def test_an_ensemble_variant_of_the_shipped_ems_is_an_em_variant_that_cannot_be_tuned(tmp_path):
+    emg = SHIPPED_DIR / "emg.safetensors"
+    v = ensemble_variant("ENS", [EM, emg], combine="logit")
+    assert v.is_em and v.label == "GM1+EM1 (em1_lite) & EMG (emg) (logit mean)"
+    assert [m["checkpoint"] for m in v.identity["ensemble"]] == [EM.name, emg.name]
+    reads = [s.view_input.__name__ for s in v.score.scorers]
+    assert reads == ["case_em_image", "case_cloud_input"]  # each member reads its own input
+    with pytest.raises(ConfigError, match="not an EM variant"):
+        tune_variant("SA1", v)
+    bad = ["eval-gea", "--out", str(tmp_path / "x"), "--em", f"ENS={EM}+"]
+    assert main(bad) == 2
+    assert main([*bad[:-1], f"ENS=logit:{EM}+{tmp_path / 'missing.safetensors'}"]) == 2
+    assert not (tmp_path / "x" / "cases.jsonl").exists()

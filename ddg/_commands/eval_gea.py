@@ -20,7 +20,9 @@ class EvalGea:
     out: Path
     """Directory of the run: config.json, cases.jsonl (one line per case) and the report."""
     em: Annotated[list[str], tyro.conf.UseAppendAction] = dataclasses.field(default_factory=list)
-    """An EM variant NAME=PATH (repeatable), e.g. V4=ddg/em/checkpoints/em1_lite.safetensors."""
+    """An EM variant NAME=PATH (repeatable), e.g. V4=ddg/em/checkpoints/em1_lite.safetensors;
+    NAME=PATH1+PATH2 ranks by the mean of several EMs' success probabilities, and
+    NAME=logit:PATH1+PATH2 by the sigmoid of their mean logit (an ensemble, beyond the paper)."""
     tune: list[str] = dataclasses.field(default_factory=list)
     """Tuning variants GA1 GA2 GA3 SA1 SA2 SA3 (the paper's V12-V17) of the --tune-em top grasp."""
     tune_em: str | None = None
@@ -44,7 +46,14 @@ class EvalGea:
 
     def run(self) -> int:
         from ddg.errors import ConfigError, known
-        from ddg.eval import GEAConfig, em_variant, gea_evaluation, gm_variant, tune_variant
+        from ddg.eval import (
+            GEAConfig,
+            em_variant,
+            ensemble_variant,
+            gea_evaluation,
+            gm_variant,
+            tune_variant,
+        )
 
         if self.out.exists() and not self.out.is_dir():
             raise ConfigError(f"--out {self.out} is a file; this command writes a directory")
@@ -58,7 +67,17 @@ class EvalGea:
                 raise ConfigError(f"--em {spec!r}: expected NAME=PATH, e.g. V4=em1.safetensors")
             if name in {v.name for v in variants}:
                 raise ConfigError(f"--em {spec!r}: variant name {name} is already taken")
-            variants.append(em_variant(name, Path(path), hand=self.hand))
+            combine, colon, paths = path.partition(":")
+            if not colon or combine not in ("prob", "logit"):
+                combine, paths = "prob", path
+            parts = paths.split("+")
+            if len(parts) > 1 and not all(parts):
+                raise ConfigError(f"--em {spec!r}: expected NAME=PATH1+PATH2 (no empty path)")
+            if len(parts) > 1:
+                members = [Path(p) for p in parts]
+                variants.append(ensemble_variant(name, members, self.hand, combine))
+            else:
+                variants.append(em_variant(name, Path(path), hand=self.hand))
         ems = {v.name: v for v in variants if v.is_em}
         if self.tune:
             if not ems:

@@ -20,12 +20,15 @@ __all__ = [
     "TUNE_NAMES",
     "VIEW_INPUTS",
     "CaseView",
+    "ENSEMBLE_COMBINE",
     "EMScorer",
+    "MeanScorer",
     "RefinedGrasp",
     "Variant",
     "case_cloud_input",
     "case_em_image",
     "em_variant",
+    "ensemble_variant",
     "gm_variant",
     "tune_variant",
 ]
@@ -183,6 +186,52 @@ def em_variant(
     view_input = getattr(scorer.view_input, "__qualname__", repr(scorer.view_input))
     identity = {"checkpoint": scorer.path.name, "sha256": _file_sha256(scorer.path),
                 "view_input": view_input}  # fmt: skip
+    return Variant(name, label, scorer, is_em=True, identity=identity)
+
+
+#: How an ensemble variant joins its members' success probabilities p_i (see MeanScorer).
+ENSEMBLE_COMBINE = ("prob", "logit")
+
+
+class MeanScorer:
+    """An ensemble variant's ``score``: one success probability per candidate from several EM
+    scorers, each on its own view input (EM1's image, EM-G's cloud).
+
+    ``combine="prob"``: the mean of the members' probabilities. ``"logit"``: the sigmoid of the
+    mean of their logits (probabilities clipped to [1e-6, 1 - 1e-6]), so a member that is sure
+    weighs more. Both are a choice beyond the paper (it ranks with one EM); which one, if any,
+    to use is a choice to make on validation cases (``ddg eval-gea --split val``).
+    """
+
+    def __init__(self, scorers: list[EMScorer], combine: str = "prob") -> None:
+        if len(scorers) < 2:
+            raise ConfigError(f"an ensemble needs at least two EMs; got {len(scorers)}")
+        if combine not in ENSEMBLE_COMBINE:
+            raise ConfigError(
+                f"unknown ensemble combine {combine!r}; known: {known(ENSEMBLE_COMBINE)}"
+            )
+        self.scorers, self.combine = list(scorers), combine
+
+    def __call__(self, case: CaseView, props) -> np.ndarray:
+        p = np.stack([s(case, props) for s in self.scorers])
+        if self.combine == "prob":
+            return p.mean(axis=0)
+        p = np.clip(p, 1e-6, 1.0 - 1e-6)
+        z = (np.log(p) - np.log1p(-p)).mean(axis=0)
+        return 1.0 / (1.0 + np.exp(-z))
+
+
+def ensemble_variant(
+    name: str, paths, hand: str = "dlr2", combine: str = "prob", label: str | None = None
+) -> Variant:
+    """GM1 + an ensemble of EMs: the candidate of highest joint success probability
+    (:class:`MeanScorer`). Each checkpoint is loaded now, as in :func:`em_variant`. Tuning
+    variants cannot climb an ensemble (``tune_variant`` refuses it)."""
+    members = [em_variant(f"{name}[{i}]", p, hand=hand) for i, p in enumerate(paths)]
+    scorer = MeanScorer([m.score for m in members], combine)
+    label = label or "GM1+" + " & ".join(m.label.removeprefix("GM1+") for m in members) + (
+        f" ({combine} mean)")  # fmt: skip
+    identity = {"ensemble": [m.identity for m in members], "combine": combine}
     return Variant(name, label, scorer, is_em=True, identity=identity)
 
 
