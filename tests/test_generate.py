@@ -401,3 +401,36 @@ def test_workers_exit_when_the_parent_is_killed(tmp_path):
             if _running(w):
                 os.kill(w, signal.SIGKILL)
     assert not orphans, f"worker processes {orphans} outlived their killed parent by 3 s"
+
+
+@needs_proc
+@pytest.mark.slow
+def test_a_worker_killed_by_the_os_is_one_clear_error_and_the_store_stays_whole(tmp_path):
+    import os
+    import signal
+    import subprocess
+
+    root = tmp_path / "store"
+    proc = subprocess.Popen(_generate_cmd(root, scenes=8), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
+    workers: list[int] = []
+    try:
+        _wait_for("scene committed", lambda: _committed_scenes(root) >= 1, proc, 300)
+        workers = _pool_workers(proc.pid)
+        assert workers, "no worker processes"
+        os.kill(workers[0], signal.SIGKILL)  # what the OS's out-of-memory killer does
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        for w in workers:
+            if _running(w):
+                os.kill(w, signal.SIGKILL)
+    assert proc.returncode == 2, err
+    assert "worker process died" in err and "re-run the same command to resume" in err, err
+    assert "Traceback" not in err, err
+    assert not [w for w in workers if _running(w)], "workers outlived the failed run"
+    with Dataset.open(root) as ds:
+        ids = [r["grasp_id"] for r in ds.grasps(columns=["grasp_id"]).to_pylist()]
+        assert ds.count_scenes() >= 1
+    assert len(ids) == len(set(ids)), "a grasp was written twice"

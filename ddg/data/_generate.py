@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ddg.errors import ConfigError, SensingError, known
+from ddg.errors import ConfigError, SensingError, SimError, known
 
 __all__ = [
     "GenerateConfig",
@@ -348,6 +348,7 @@ def _pool_results(todo, config, workers: int):
     """
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
 
     window = WINDOW_PER_WORKER * workers
     # Not a Pool: its daemonic workers may not start CoACD's guarded child process.
@@ -366,6 +367,14 @@ def _pool_results(todo, config, workers: int):
             while done:
                 yield done.pop().result()
         finished = True
+    except BrokenProcessPool as e:
+        # A worker ended without a word (the OS killed it: out of memory, kill -9). The
+        # scenes committed so far are whole; the ones in flight were never written.
+        raise SimError(
+            f"a generate worker process died abruptly ({workers} workers; the OS may have "
+            "killed it, e.g. for memory); the scenes written so far are kept: re-run the same "
+            "command to resume (fewer --workers if memory ran out)"
+        ) from e
     finally:
         if finished:
             ex.shutdown(wait=True)
