@@ -3,7 +3,7 @@
 # GM1 data for val / train objects, the pre-trained image trunks, EM-G (the default) chosen on
 # validation among recipes trained on the same features, EM1 lite on a pre-trained trunk, the
 # trunk comparison on validation data, and the paper's evaluation on test cases of test objects
-# (ddg eval-gea).
+# (ddg eval-gea), and an ensemble of EM-G and EM1 lite chosen on val cases.
 #
 #   scripts/make_shipped_em.sh [OUT_DIR] [WORKERS] [TRAIN_SCENES]
 #       (defaults: out/em_data, 2 workers, 700 train scenes)
@@ -40,3 +40,12 @@ $PY scripts/compare_trunks.py --train "$OUT/train" --val "$OUT/val" --arch em1 \
 $DDG eval-gea --n-cases 300 --full-cases 30 --workers "$WORKERS" \
   --em EMG="$CK/emg.safetensors" --em V3="$CK/em1_lite.safetensors" --tune GA1 SA1 --tune-em EMG \
   --out "$OUT/eval_gea"
+# The ensemble of EM-G and EM1 lite: chosen on val cases (prob or logit mean, or neither), then
+# the chosen one on the test cases (ddg/em/checkpoints/README.md, "An ensemble").
+ENS="$CK/emg.safetensors+$CK/em1_lite.safetensors"
+$DDG eval-gea --split val --n-cases 200 --full-cases 20 --workers "$WORKERS" \
+  --em EMG="$CK/emg.safetensors" --em V3="$CK/em1_lite.safetensors" --em ENSP="$ENS" \
+  --em ENSL="logit:$ENS" --out "$OUT/eval_gea_val_ens"
+$DDG eval-gea --n-cases 300 --full-cases 30 --workers "$WORKERS" \
+  --em EMG="$CK/emg.safetensors" --em V3="$CK/em1_lite.safetensors" --em ENSL="logit:$ENS" \
+  --out "$OUT/eval_gea_ens"
