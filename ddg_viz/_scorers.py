@@ -34,6 +34,10 @@ class Scorer:
     lock: threading.Lock = field(default_factory=threading.Lock, compare=False, repr=False)
     cache: OrderedDict = field(default_factory=OrderedDict, compare=False, repr=False)
     """ViewFeatures by (scene id, view id), most recent last: an image pass is the slow part."""
+    members: tuple[str, ...] = ()
+    """An ensemble's member scorers, by name (their scores, once known, give its own)."""
+    combine: str = "logit"
+    """How an ensemble joins its members' probabilities (``ddg.eval.ensemble_probability``)."""
 
     @property
     def tunable(self) -> bool:
@@ -105,3 +109,19 @@ def load_checkpoint_scorer(path: Path, hand: str) -> Scorer:
 
     scorer = Scorer(Path(path).stem, score, ranker=ranker)
     return scorer
+
+
+def ensemble(members: list[Scorer], combine: str = "logit") -> Scorer:
+    """One ranker from several EM scorers: their joint success probability
+    (``ddg.eval.ensemble_probability``; the logit mean is the combine chosen on validation
+    cases, ``ddg/em/checkpoints/README.md``). Not tunable: GA/SA climb one EM."""
+    from ddg.eval import ensemble_probability
+
+    if len(members) < 2:
+        raise DdgError(f"an ensemble needs at least two EM rankers; got {len(members)}")
+
+    def score(bundle, cands):
+        return ensemble_probability([m.score(bundle, cands) for m in members], combine)
+
+    name = " & ".join(m.name for m in members) + f" ({combine} mean)"
+    return Scorer(name, score, members=tuple(m.name for m in members), combine=combine)

@@ -22,6 +22,7 @@ from ddg_viz._scene_data import BundleCache
 from ddg_viz._scorers import (
     GM_LIKELIHOOD,
     Scorer,
+    ensemble,
     gm_likelihood,
     load_checkpoint_scorer,
     stored_em,
@@ -79,6 +80,10 @@ class App:
                 self._error("EM checkpoint", f"{path.name} not loaded: {type(exc).__name__}: {exc}")
         if em and not checkpoints:
             log.info("no EM checkpoint at %s: ranking by GM likelihood only", em)
+        loaded = [sc for sc in self._scorers.values() if sc.tunable]
+        if len(loaded) > 1:  # the best ranker of the paper's evaluation: EM-G & EM1 lite
+            sc = ensemble(loaded)
+            self._scorers[sc.name] = sc
         from ddg.em._shipped import DEFAULT_STEM
 
         self.default_scorer = DEFAULT_STEM if DEFAULT_STEM in self._scorers else GM_LIKELIHOOD

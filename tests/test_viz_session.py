@@ -281,3 +281,24 @@ def test_the_scene_dropdown_follows_a_scene_opened_elsewhere(tiny_app):
     s.open_scene(second)  # as a grasp row, a layout or a script would
     assert browse.gui_scenes.value.split(" ")[0] == second
     assert s.bundle.scene_id == second  # and setting the dropdown did not reopen another scene
+
+
+def test_two_shipped_checkpoints_add_their_logit_mean_ensemble_as_a_ranker():
+    from ddg.em import SHIPPED_DIR
+    from ddg.eval import ensemble_probability
+
+    demo_data_or_skip()
+    a = App(DEMO_DATA, SHIPPED_DIR, "browse", port=free_port())
+    try:
+        name = "em1_lite & emg (logit mean)"
+        assert name in a.scorer_names() and a.is_em(name)
+        assert not a.scorer(name).tunable  # GA/SA climb one EM
+        assert a.default_scorer == "emg"
+        s = a.session_for_test()
+        s.open_scene(s.app.dataset.scenes(columns=["scene_id"]).column(0)[0].as_py())
+        parts = [a.scorer(n).score(s.bundle, s.candidates) for n in ("em1_lite", "emg")]
+        joint = a.scorer(name).score(s.bundle, s.candidates)
+        np.testing.assert_allclose(joint, ensemble_probability(parts, "logit"))
+        assert np.all((joint >= 0) & (joint <= 1)) and len(joint) == len(s.candidates)
+    finally:
+        a.stop()

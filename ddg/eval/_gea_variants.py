@@ -28,6 +28,7 @@ __all__ = [
     "case_cloud_input",
     "case_em_image",
     "em_variant",
+    "ensemble_probability",
     "ensemble_variant",
     "gm_variant",
     "tune_variant",
@@ -213,12 +214,20 @@ class MeanScorer:
         self.scorers, self.combine = list(scorers), combine
 
     def __call__(self, case: CaseView, props) -> np.ndarray:
-        p = np.stack([s(case, props) for s in self.scorers])
-        if self.combine == "prob":
-            return p.mean(axis=0)
-        p = np.clip(p, 1e-6, 1.0 - 1e-6)
-        z = (np.log(p) - np.log1p(-p)).mean(axis=0)
-        return 1.0 / (1.0 + np.exp(-z))
+        return ensemble_probability([s(case, props) for s in self.scorers], self.combine)
+
+
+def ensemble_probability(probabilities, combine: str = "logit") -> np.ndarray:
+    """(M,) joint success probability of K members' (K, M) probabilities: their mean
+    (``"prob"``) or the sigmoid of their mean logit (``"logit"``, clipped to [1e-6, 1 - 1e-6])."""
+    if combine not in ENSEMBLE_COMBINE:
+        raise ConfigError(f"unknown ensemble combine {combine!r}; known: {known(ENSEMBLE_COMBINE)}")
+    p = np.asarray(probabilities, np.float64)
+    if combine == "prob":
+        return p.mean(axis=0)
+    p = np.clip(p, 1e-6, 1.0 - 1e-6)
+    z = (np.log(p) - np.log1p(-p)).mean(axis=0)
+    return 1.0 / (1.0 + np.exp(-z))
 
 
 def ensemble_variant(

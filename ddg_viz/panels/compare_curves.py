@@ -26,6 +26,7 @@ from ddg.eval import (
     OPTIMAL,
     checkpoint_scene_scorer,
     em_quality,
+    ensemble_probability,
     rank_curves,
     score_set,
     set_rank_curves,
@@ -150,6 +151,8 @@ class CompareCurves:
         if name == GM_LIKELIHOOD:
             return np.asarray(c.likelihood, np.float64)
         sc = self.s.app.scorer(name)
+        if sc.members:  # an ensemble: from its members' scores once they are known
+            return _joint([self.scene_scores.get(m) for m in sc.members], sc.combine)
         if sc.ranker is not None:
             return None
         try:
@@ -243,6 +246,8 @@ class CompareCurves:
         if col is not None:
             return sample.columns[col]
         sc = self.s.app.scorer(name)
+        if sc.members:  # an ensemble: its members come first in the scorer list
+            return _joint([self.s.app.set_scores.get(sample, m) for m in sc.members], sc.combine)
         return checkpoint_scene_scorer(ds, sc.ranker) if sc.ranker is not None else None
 
     def compute_set(self, wait: bool = False) -> threading.Thread:
@@ -394,3 +399,8 @@ def confusion_html(name: str, q: dict) -> str:
         f"<b>{f(q['balanced_accuracy'])}</b> · AUC <b>{f(q['roc_auc'])}</b> · "
         f"base rate {f(q['base_rate'])}</div>"
     )
+
+
+def _joint(parts: list, combine: str) -> np.ndarray | None:
+    """An ensemble's scores from its members' (None until every member's are known)."""
+    return None if any(p is None for p in parts) else ensemble_probability(parts, combine)
