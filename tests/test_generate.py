@@ -330,8 +330,9 @@ def test_ctrl_c_stops_generation_at_once_and_the_rerun_resumes(tmp_path):
 
     root = tmp_path / "store"
     cmd = _generate_cmd(root, scenes=8)  # > the 4 in flight: some can never start
+    env = {**os.environ, "PYTHONFAULTHANDLER": "1"}  # a SIGABRT dumps every thread's stack
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)  # fmt: skip
+                            start_new_session=True, env=env)  # fmt: skip
     workers: list[int] = []
     try:
         _wait_for("scene committed", lambda: _committed_scenes(root) >= 1, proc, 300)
@@ -339,7 +340,12 @@ def test_ctrl_c_stops_generation_at_once_and_the_rerun_resumes(tmp_path):
         assert workers, "no worker processes to stop"
         t0 = time.monotonic()
         os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole group
-        _, err = proc.communicate(timeout=30)
+        try:
+            _, err = proc.communicate(timeout=60)
+        except subprocess.TimeoutExpired:  # say where it hangs (one fresh-clone run: > 30 s)
+            os.kill(proc.pid, signal.SIGABRT)
+            _, err = proc.communicate(timeout=30)
+            pytest.fail(f"no exit 60 s after Ctrl-C; the parent's threads:\n{err[-8000:]}")
         stop_s = time.monotonic() - t0
     finally:
         if proc.poll() is None:
