@@ -331,8 +331,15 @@ def test_ctrl_c_stops_generation_at_once_and_the_rerun_resumes(tmp_path):
     root = tmp_path / "store"
     cmd = _generate_cmd(root, scenes=8)  # > the 4 in flight: some can never start
     env = {**os.environ, "PYTHONFAULTHANDLER": "1"}  # a SIGABRT dumps every thread's stack
+
+    def default_sigint() -> None:
+        # As from a terminal. A child inherits an ignored SIGINT, and Python then never raises
+        # KeyboardInterrupt: when an earlier test in this pytest process had left SIGINT
+        # ignored, the command ran every scene to the end (27.7 s in a fresh-clone run).
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True, env=env)  # fmt: skip
+                            start_new_session=True, env=env, preexec_fn=default_sigint)  # fmt: skip
     workers: list[int] = []
     try:
         _wait_for("scene committed", lambda: _committed_scenes(root) >= 1, proc, 300)
