@@ -316,6 +316,18 @@ def _wait_for(what: str, cond, proc, timeout_s: float) -> None:
         time.sleep(0.1)
 
 
+def _kill_what_is_left(proc, workers: list[int]) -> None:
+    """A test's cleanup: the command's process group and any worker still running."""
+    import os
+    import signal
+
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+    for w in workers:
+        if _running(w):
+            os.kill(w, signal.SIGKILL)
+
+
 needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="needs /proc")
 
 
@@ -355,11 +367,7 @@ def test_ctrl_c_stops_generation_at_once_and_the_rerun_resumes(tmp_path):
             pytest.fail(f"no exit 60 s after Ctrl-C; the parent's threads:\n{err[-8000:]}")
         stop_s = time.monotonic() - t0
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-        for w in workers:
-            if _running(w):
-                os.kill(w, signal.SIGKILL)
+        _kill_what_is_left(proc, workers)
     # Before: the parent waited for every queued scene (shutdown(wait=True)) and wrote them all
     # (17.8 s). Now nothing queued runs: the stop takes 0.5 s on a quiet machine, and 6.7 s and
     # 11.9 s were seen in fresh-clone runs with the whole suite loading both cores, so the
@@ -434,11 +442,7 @@ def test_a_worker_killed_by_the_os_is_one_clear_error_and_the_store_stays_whole(
         os.kill(workers[0], signal.SIGKILL)  # what the OS's out-of-memory killer does
         _, err = proc.communicate(timeout=120)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-        for w in workers:
-            if _running(w):
-                os.kill(w, signal.SIGKILL)
+        _kill_what_is_left(proc, workers)
     assert proc.returncode == 2, err
     assert "worker process died" in err and "re-run the same command to resume" in err, err
     assert "Traceback" not in err, err
