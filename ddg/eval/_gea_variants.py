@@ -207,11 +207,7 @@ class MeanScorer:
     def __init__(self, scorers: list[EMScorer], combine: str = "prob") -> None:
         if len(scorers) < 2:
             raise ConfigError(f"an ensemble needs at least two EMs; got {len(scorers)}")
-        if combine not in ENSEMBLE_COMBINE:
-            raise ConfigError(
-                f"unknown ensemble combine {combine!r}; known: {known(ENSEMBLE_COMBINE)}"
-            )
-        self.scorers, self.combine = list(scorers), combine
+        self.scorers, self.combine = list(scorers), _checked_combine(combine)
 
     def __call__(self, case: CaseView, props) -> np.ndarray:
         return ensemble_probability([s(case, props) for s in self.scorers], self.combine)
@@ -220,14 +216,18 @@ class MeanScorer:
 def ensemble_probability(probabilities, combine: str = "logit") -> np.ndarray:
     """(M,) joint success probability of K members' (K, M) probabilities: their mean
     (``"prob"``) or the sigmoid of their mean logit (``"logit"``, clipped to [1e-6, 1 - 1e-6])."""
-    if combine not in ENSEMBLE_COMBINE:
-        raise ConfigError(f"unknown ensemble combine {combine!r}; known: {known(ENSEMBLE_COMBINE)}")
     p = np.asarray(probabilities, np.float64)
-    if combine == "prob":
+    if _checked_combine(combine) == "prob":
         return p.mean(axis=0)
     p = np.clip(p, 1e-6, 1.0 - 1e-6)
     z = (np.log(p) - np.log1p(-p)).mean(axis=0)
     return 1.0 / (1.0 + np.exp(-z))
+
+
+def _checked_combine(combine: str) -> str:
+    if combine not in ENSEMBLE_COMBINE:
+        raise ConfigError(f"unknown ensemble combine {combine!r}; known: {known(ENSEMBLE_COMBINE)}")
+    return combine
 
 
 def ensemble_variant(
