@@ -1,4 +1,5 @@
-"""GM1 timings on one core: query-density build per grasp model, and a full 10 × 10 proposal.
+"""GM timings on one core: GM1's query-density build per grasp model and its full 10 × 10
+proposal; GM2's full 10 × 50 proposal and its model size, against GM1's in the same run.
 
 Run: ``.venv/bin/python benchmarks/bench_gm.py``. The grasp models are the shipped GM1 (one per
 demonstration); the cloud is view I0 of a test-split mug scene. Each figure is printed with its
@@ -18,7 +19,7 @@ import numpy as np  # noqa: E402
 
 from ddg.capture import capture_scene  # noqa: E402
 from ddg.gm import object_model, transfer  # noqa: E402
-from ddg.gm._pretrained import default_gm1  # noqa: E402
+from ddg.gm._pretrained import default_gm1, default_gm2  # noqa: E402
 from ddg.gm._query import DensityIndex  # noqa: E402
 from ddg.hands import fk  # noqa: E402
 from ddg.objects import make_object  # noqa: E402
@@ -73,6 +74,27 @@ def main() -> None:
     print(
         f"proposal, 10 grasp models x 10 kept grasps: {t_prop:.2f} s (goal <= 5 s); "
         f"= {t_prop / t_fk:.0f} FK batches of {n} ({t_fk * 1e3:.2f} ms each)"
+    )
+
+    gm2 = default_gm2()
+    gm2.propose(pts, vp, 0, per_type=50)
+    t_gm2 = _best_of(lambda: gm2.propose(pts, vp, 0, per_type=50), 3)
+    print(
+        f"GM2 proposal, {len(gm2.models)} view models ({len(gm2.prototypes)} contact "
+        f"prototypes) x 50 kept grasps per type: {t_gm2:.2f} s (goal <= 5 s); "
+        f"{t_gm2 / t_prop:.2f}x GM1's 10 x 10 proposal"
+    )
+    import tempfile
+    from pathlib import Path
+
+    k1 = sum(len(c) for m in gm1.models for c in m.contacts)
+    with tempfile.TemporaryDirectory() as d:
+        b1 = gm1.save(Path(d) / "gm1.npz").stat().st_size
+        b2 = gm2.save(Path(d) / "gm2.npz").stat().st_size
+    print(
+        f"model size: GM2 {gm2.n_kernels} contact kernels, {b2 / 1e6:.2f} MB; GM1 {k1} "
+        f"kernels, {b1 / 1e6:.2f} MB (GM2 / GM1 = {gm2.n_kernels / k1:.2f} kernels, "
+        f"{b2 / b1:.2f} bytes; goal < 1)"
     )
 
 

@@ -90,7 +90,7 @@ class App:
         """The ranker a page starts with when its layout names none: the shipped EM-G."""
         for sc in scorers or []:
             self._scorers[sc.name] = sc
-        self._gm = None
+        self._gms: dict = {}
         self._gm_lock = threading.Lock()
         self.sessions: dict[int, Session] = {}
         self.last_state: dict | None = None
@@ -252,12 +252,17 @@ class App:
 
     def gm1(self):
         """GM1 learned from the shipped demonstrations (once per process)."""
-        with self._gm_lock:
-            if self._gm is None:
-                from ddg.gm._pretrained import default_gm1
+        return self.gm("gm1")
 
-                self._gm = default_gm1(self.hand_name)
-            return self._gm
+    def gm(self, name: str = "gm1"):
+        """The shipped generative model ``name`` ("gm1" or "gm2"), learned or loaded once per
+        process (GM2's first learning takes about half a minute, then it is cached on disk)."""
+        with self._gm_lock:
+            if name not in self._gms:
+                from ddg.gm._pretrained import default_gm
+
+                self._gms[name] = default_gm(name, self.hand_name)
+            return self._gms[name]
 
     def session_for_test(self) -> Session:
         """A session drawing into the whole server (no browser): server-side tests, benchmarks."""

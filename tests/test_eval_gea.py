@@ -229,3 +229,22 @@ def test_an_ensemble_variant_of_the_shipped_ems_is_an_em_variant_that_cannot_be_
     assert main(bad) == 2
     assert main([*bad[:-1], f"ENS=logit:{EM}+{tmp_path / 'missing.safetensors'}"]) == 2
     assert not (tmp_path / "x" / "cases.jsonl").exists()
+
+
+def test_v2_picks_gm2s_top_grasp_on_the_same_case_view(tmp_path):
+    """The paper's V2: GM2 proposes on the case's own view; its top-ranked grasp is simulated
+    and paired with V1 case by case; it has no EM metrics (its candidates are not GM1's)."""
+    v2 = gm_variant("V2", "GM2", gm="gm2", per_type=1)
+    config = GEAConfig(n_cases=1, full_cases=1, per_type=1)
+    report = gea_evaluation([gm_variant(), v2], tmp_path / "run", config, progress=False)
+    rows = {r["name"]: r for r in report.summary["variants"]}
+    assert rows["V2"]["n"] == rows["V1"]["n"] == 1 and rows["V2"]["classification"] is None
+    (case,) = report.records
+    pick = case["picks"]["V2"]
+    assert pick["gm"] == "gm2" and pick["outcome"] in ("success", "failure", "collided")
+    assert 1 <= pick["n_candidates"] <= 10  # one per grasp type
+    ident = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert ident["variants"][1]["own_gm"].startswith("gm2-")
+    with pytest.raises(ConfigError, match="variant V2 per_type: recorded 1, now 50"):
+        gea_evaluation([gm_variant(), gm_variant("V2", "GM2", gm="gm2")], tmp_path / "run",
+                       config, progress=False)  # fmt: skip

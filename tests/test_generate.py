@@ -85,8 +85,40 @@ def test_rerun_resumes_without_duplicates(store, can_gm):
 def test_bad_config_is_an_error():
     with pytest.raises(ConfigError, match="split"):
         GenerateConfig(split="holdout")
-    with pytest.raises(ConfigError, match="gm2"):
-        GenerateConfig(gm="gm2")
+    with pytest.raises(ConfigError, match="known: gm1, gm2"):
+        GenerateConfig(gm="gm3")
+    assert GenerateConfig(gm="gm2").kept_per_type == 50  # the paper's DS2
+    assert GenerateConfig().kept_per_type == 10
+
+
+def test_a_gm2_store_leaves_out_the_grasps_that_hit_the_table(tmp_path, can_gm, monkeypatch):
+    """The paper's DS2 rule: table-colliding grasps are removed (here every third trial is made
+    to collide with the table, so the rule is seen to act)."""
+    import dataclasses
+
+    import ddg.sim
+
+    real, calls = ddg.sim.simulate, []
+
+    def simulate(*args, **kwargs):
+        calls.append(1)
+        r = real(*args, **kwargs)
+        if len(calls) % 3 == 0:
+            return dataclasses.replace(r, outcome="collided", cause="collided_table")
+        return r
+
+    monkeypatch.setattr(ddg.sim, "simulate", simulate)
+    config = GenerateConfig(split="test", scenes=1, gm="gm2", per_type=6, n_views=4)
+    summary = generate(tmp_path / "s", config, progress=False, gm=can_gm)
+    assert summary["removed_table"] == len(calls) // 3 > 0
+    assert summary["grasps"] == len(calls) - summary["removed_table"]
+    assert "collided_table" not in summary["outcomes"]
+    if summary["written"]:
+        with Dataset.open(tmp_path / "s") as ds:
+            g = ds.grasps(columns=["outcome", "gm_rank"]).to_pylist()
+        assert len(g) == summary["grasps"]
+        assert "collided" not in {r["outcome"] for r in g}
+        assert sorted(r["gm_rank"] for r in g) == list(range(len(g)))  # ranks of the kept
 
 
 def _committed_scenes(root) -> int:

@@ -152,3 +152,14 @@ def test_notices_close_instead_of_piling_up(s):
     for k in range(6):
         s.notify("n", str(k))
     assert sum(not n.removed for n in notes) == 3
+
+
+def test_propose_with_gm2_makes_its_proposals_the_candidates(s):
+    gm = s.panels["gm"]
+    assert set(gm.gui_gm.options) == {"GM1", "GM2"}
+    gm.gui_gm.value = "GM2"
+    c = gm.propose()
+    assert c.source == "GM2 live" and 0 < len(c) <= 10 * 50
+    assert np.bincount(c.grasp_type).max() <= 50  # the paper's DS2: up to 50 per grasp type
+    assert s.candidates is c and "@v" in c.proposals.model_names[0]  # GM2's view models
+    assert s.app.gm("gm2") is s.app.gm("gm2")  # learned or loaded once per process

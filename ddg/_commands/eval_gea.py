@@ -23,6 +23,9 @@ class EvalGea:
     """An EM variant NAME=PATH (repeatable), e.g. V4=ddg/em/checkpoints/em1_lite.safetensors;
     NAME=PATH1+PATH2 ranks by the mean of several EMs' success probabilities, and
     NAME=logit:PATH1+PATH2 by the sigmoid of their mean logit (an ensemble, beyond the paper)."""
+    gm2: bool = False
+    """Also V2 (the paper's GM2 alone): GM2 proposes on each case's view, 50 per grasp type,
+    and its top-ranked grasp is simulated (paired with every other variant)."""
     tune: list[str] = dataclasses.field(default_factory=list)
     """Tuning variants GA1 GA2 GA3 SA1 SA2 SA3 (the paper's V12-V17) of the --tune-em top grasp."""
     tune_em: str | None = None
@@ -61,6 +64,8 @@ class EvalGea:
                            seed=self.seed, per_type=self.per_type, hand=self.hand,
                            workers=self.workers)  # fmt: skip
         variants = [gm_variant()]
+        if self.gm2:
+            variants.append(gm_variant("V2", "GM2", gm="gm2"))
         for spec in self.em:
             name, sep, path = spec.partition("=")
             if not sep or not name or not path:

@@ -14,17 +14,19 @@ from ddg._commands._target import SceneTarget
 
 @dataclasses.dataclass
 class Propose:
-    """Propose ranked grasps for one view of a scene with GM1 (up to --per-type per grasp type)."""
+    """Propose ranked grasps for one view of a scene with GM1 or GM2 (up to --per-type per grasp
+    type)."""
 
     out: Path
     """Where to write the proposals (.npz): trajectories, types, likelihoods, ranks, densities."""
     target: tyro.conf.OmitArgPrefixes[SceneTarget] = dataclasses.field(default_factory=SceneTarget)
     view: int = 0
     """Which of the scene's 20 views to propose from (0: the generating view I0)."""
-    gm: Literal["gm1"] = "gm1"
-    """Generative model (GM2 is not built yet)."""
-    per_type: int = 10
-    """Grasps kept per grasp type (paper's GM1 data set: 10)."""
+    gm: Literal["gm1", "gm2"] = "gm1"
+    """Generative model: gm1, or gm2 (view-based, clustered contact models; learned from the
+    shipped demonstrations on first use, about half a minute, then cached)."""
+    per_type: int | None = None
+    """Grasps kept per grasp type (default: the paper's data sets, GM1 10, GM2 50)."""
     top: int | None = None
     """Keep only the N best overall."""
     seed: int = 0
@@ -37,13 +39,14 @@ class Propose:
     def run(self) -> int:
         from ddg.capture import capture_scene
         from ddg.gm import GRASP_TYPES
-        from ddg.gm._pretrained import default_gm1
+        from ddg.gm._pretrained import default_gm
 
         check_suffix(self.out, (".npz",), "a NumPy .npz archive")
         scene, obj = self.target.resolve()
         view = capture_scene(scene, obj).view(self.view)
-        gm = default_gm1(self.hand)
-        props = gm.propose(view.cloud.points, view.view.position, self.seed, per_type=self.per_type)
+        gm = default_gm(self.gm, self.hand)
+        per_type = (10 if self.gm == "gm1" else 50) if self.per_type is None else self.per_type
+        props = gm.propose(view.cloud.points, view.view.position, self.seed, per_type=per_type)
         if self.top is not None:
             props = props.top(self.top)
         props.save(self.out)

@@ -74,9 +74,10 @@ class GenerateConfig:
     scenes: int = 10
     """Scenes to attempt (scene ids 0 … n−1 of the split's plan)."""
     gm: str = "gm1"
-    """Generative model."""
-    per_type: int = 10
-    """Grasps kept per grasp type (paper: GM1 10, GM2 50)."""
+    """Generative model: gm1 (the paper's DS1), or gm2 (its DS2: the grasps that hit the table
+    are left out of the store, as the paper removed them from DS2)."""
+    per_type: int | None = None
+    """Grasps kept per grasp type (default: the paper's, GM1 10, GM2 50)."""
     n_views: int = 20
     """Views per scene: I0 plus 19 further ones (paper: 20)."""
     seed: int = 0
@@ -95,9 +96,9 @@ class GenerateConfig:
 
         if self.split not in SPLITS:
             raise ConfigError(f"unknown split {self.split!r}; known: {known(SPLITS)}")
-        if self.gm != "gm1":
-            raise ConfigError(f"unknown generative model {self.gm!r}; known: gm1")
-        if self.scenes < 1 or self.per_type < 1 or self.n_views < 1:
+        if self.gm not in ("gm1", "gm2"):
+            raise ConfigError(f"unknown generative model {self.gm!r}; known: gm1, gm2")
+        if self.scenes < 1 or self.kept_per_type < 1 or self.n_views < 1:
             raise ConfigError("scenes, per_type and n_views must each be >= 1")
         if self.cloud_voxel < 0:
             raise ConfigError(f"cloud_voxel must be >= 0 m; got {self.cloud_voxel}")
@@ -105,6 +106,11 @@ class GenerateConfig:
 
         for sid in self.scene_ids:
             parse_scene_id(sid)
+
+    @property
+    def kept_per_type(self) -> int:
+        """``per_type``, or the paper's for the GM (GM1 10, GM2 50)."""
+        return (10 if self.gm == "gm1" else 50) if self.per_type is None else self.per_type
 
 
 @dataclasses.dataclass(eq=False)
@@ -118,6 +124,8 @@ class SceneData:
     trajectories: np.ndarray
     recordings: list | None
     clouds: list | None
+    removed_table: int = 0
+    """Table-colliding grasps left out (GM2's DS2 rule)."""
 
     @property
     def n_success(self) -> int:
@@ -156,11 +164,12 @@ _GM_CACHE: dict[str, object] = {}
 
 
 def _gm(config: GenerateConfig):
-    if config.hand not in _GM_CACHE:  # once per worker process
-        from ddg.gm._pretrained import default_gm1
+    key = f"{config.gm}/{config.hand}"
+    if key not in _GM_CACHE:  # once per worker process
+        from ddg.gm._pretrained import default_gm
 
-        _GM_CACHE[config.hand] = default_gm1(config.hand)
-    return _GM_CACHE[config.hand]
+        _GM_CACHE[key] = default_gm(config.gm, config.hand)
+    return _GM_CACHE[key]
 
 
 def generate_scene(scene_id: str, config: GenerateConfig, gm=None) -> SceneData:
@@ -170,7 +179,7 @@ def generate_scene(scene_id: str, config: GenerateConfig, gm=None) -> SceneData:
     from ddg.objects import make_object
     from ddg.scene import parse_scene_id, scene_from_id
     from ddg.sensing import voxel_downsample
-    from ddg.sim import TrialConfig, simulate
+    from ddg.sim import Cause, TrialConfig, simulate
 
     gm = gm or _gm(config)
     object_id, _ = parse_scene_id(scene_id)
@@ -182,21 +191,27 @@ def generate_scene(scene_id: str, config: GenerateConfig, gm=None) -> SceneData:
     i0 = views[0]
     rng = np.random.default_rng([config.seed, scene.seed])
     try:
-        props = gm.propose(i0.cloud.points, i0.view.position, rng, per_type=config.per_type)
+        props = gm.propose(i0.cloud.points, i0.view.position, rng, per_type=config.kept_per_type)
     except SensingError:  # I0 too sparse for the GM: no proposals, the scene is left out
         return SceneData(scene, views, [], [], np.zeros((0, 10, 0)), None, None)
     order = props.best(len(props))
     further = [v.view_id for v in views[1:]] or [0]
     paired = rng.choice(further, size=len(order), replace=True)
     trial_cfg = TrialConfig(record=config.record)
-    grasps, recordings = [], []
+    grasps, recordings, kept = [], [], []
+    removed = 0
     for k, j in enumerate(order):
         r = simulate(scene, props.waypoints[j], trial_cfg, grasp_type=int(props.grasp_type[j]))
+        if config.gm == "gm2" and r.cause == Cause.COLLIDED_TABLE:  # the paper's DS2 rule
+            removed += 1
+            continue
         rec = GraspRecord.from_trial(
-            r, view_id=int(paired[k]), likelihood=float(props.likelihood[j]), gm_rank=k
+            r, view_id=int(paired[k]), likelihood=float(props.likelihood[j]),
+            gm_rank=len(grasps),  # the rank among the stored grasps
         )
         grasps.append(rec)
         recordings.append(r.recording if config.record else None)
+        kept.append(j)
     clouds = None
     if config.cloud_voxel > 0:
         clouds = [
@@ -207,9 +222,10 @@ def generate_scene(scene_id: str, config: GenerateConfig, gm=None) -> SceneData:
         views=[v.view for v in views],
         depth=[v.frame.depth for v in views],
         grasps=grasps,
-        trajectories=props.waypoints[order],
+        trajectories=props.waypoints[np.asarray(kept, dtype=int)],
         recordings=recordings if config.record else None,
         clouds=clouds,
+        removed_table=removed,
     )
 
 
@@ -323,6 +339,8 @@ def _store(writer, root: Path, config: GenerateConfig, scene_id: str, data: Scen
         summary["written"] += 1
     summary["grasps"] += len(data.grasps)
     summary["outcomes"].update(g.cause or g.outcome for g in data.grasps)
+    if data.removed_table:
+        summary["removed_table"] = summary.get("removed_table", 0) + data.removed_table
 
 
 def _results(todo, config, workers, ray_address, gm=None):

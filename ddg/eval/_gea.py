@@ -151,6 +151,16 @@ def _gm(ctx: dict):
     return ctx["gm"]
 
 
+def _own_gm(ctx: dict, name: str):
+    """A variant's own generative model (V2: GM2), learned or loaded once per process."""
+    gms = ctx.setdefault("own_gms", {})
+    if name not in gms:
+        from ddg.gm._pretrained import default_gm
+
+        gms[name] = default_gm(name, ctx["config"].hand)
+    return gms[name]
+
+
 def _hash(waypoints: np.ndarray, grasp_type: int) -> str:
     h = hashlib.sha1(np.ascontiguousarray(waypoints, np.float64).tobytes())
     h.update(str(int(grasp_type)).encode())
@@ -199,6 +209,18 @@ def _prepare(pos: int, scene_id: str, ctx: dict | None = None) -> dict:
     m = len(props)
     scores, picks, grasps = {}, {}, {}
     for k, var in enumerate(variants):
+        if var.gm is not None:  # its own proposals on the same view, e.g. V2 (GM2)
+            own = _own_gm(ctx, var.gm).propose(
+                v.cloud.points, v.view.position, [cfg.seed, scene.seed, 3, k], var.gm_per_type
+            )
+            own = own.top(len(own))
+            s = np.asarray(var.score(case, own), np.float64).reshape(-1)
+            top = int(order(s)[0])
+            h = _hash(own.waypoints[top], own.grasp_type[top])
+            grasps[h] = (own.waypoints[top], int(own.grasp_type[top]))
+            picks[var.name] = {"index": None, "gm": var.gm, "hash": h, "score": float(s[top]),
+                               "n_candidates": len(own)}  # fmt: skip
+            continue
         s = np.asarray(var.score(case, props), np.float64).reshape(-1)
         if len(s) != m:
             raise ConfigError(f"variant {var.name} scored {len(s)} of {m} candidates")
@@ -256,10 +278,18 @@ def _identity(config: GEAConfig, variants: Sequence[Variant], gm) -> dict:
                 "is_em": v.is_em,
                 "tuned": v.refine is not None,
                 **v.identity,
+                **({"own_gm": _gm_identity(v.gm, config.hand)} if v.gm else {}),
             }
             for v in variants
         ],
     }
+
+
+def _gm_identity(name: str, hand: str) -> str:
+    """The shipped GM's cache key: a changed demonstration or parameter is another run."""
+    from ddg.gm._pretrained import default_gm_key
+
+    return default_gm_key(name, hand)
 
 
 def _differences(old: dict, new: dict) -> list[str]:

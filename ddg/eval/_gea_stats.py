@@ -160,7 +160,7 @@ def summarise(records: dict[int, dict], variants, config, scene_ids) -> dict:
         row["tuned"] = v.refine is not None
         row["is_em"] = v.is_em
         row["classification"] = None
-        if v.refine is None and full:
+        if v.refine is None and v.gm is None and full:
             s = np.concatenate([np.asarray(c["scores"][v.name], np.float64) for c in full])
             row["classification"] = (classification(s, y_all) if v.is_em
                                      else {"n": len(s), "roc_auc": roc_auc(s, y_all)})  # fmt: skip

@@ -86,6 +86,11 @@ class Variant:
     """Tuning variants: (case, proposals, index of the top candidate, rng) → the grasp to try."""
     identity: dict = dataclasses.field(default_factory=dict)
     """What else identifies the variant in ``DIR/config.json`` (checkpoint hash, method)."""
+    gm: str | None = None
+    """A variant with a generative model of its own ("gm2": the paper's V2) proposes on the same
+    case view and ``score`` ranks those proposals instead of GM1's (``gm_per_type`` per grasp
+    type); its scores are not GM1's candidates', so it has no EM metrics."""
+    gm_per_type: int = 50
 
 
 def case_em_image(case: CaseView) -> np.ndarray:
@@ -108,9 +113,22 @@ def _likelihood(case: CaseView, props) -> np.ndarray:
     return np.asarray(props.likelihood, np.float64)
 
 
-def gm_variant(name: str = "V1", label: str = "GM1") -> Variant:
-    """GM1 alone: the candidate of highest likelihood (the paper's V1)."""
-    return Variant(name, label, _likelihood, is_em=False, identity={"score": "gm1 likelihood"})
+def gm_variant(name: str = "V1", label: str = "GM1", gm: str | None = None,
+               per_type: int = 50) -> Variant:  # fmt: skip
+    """A GM alone: the candidate of highest likelihood. ``gm=None``: GM1's candidates (the
+    paper's V1); ``gm="gm2"``: GM2's own proposals on the same view, ``per_type`` per grasp
+    type (the paper's V2 and its DS2: 50)."""
+    if gm is None:
+        return Variant(name, label, _likelihood, is_em=False, identity={"score": "gm1 likelihood"})
+    return Variant(
+        name,
+        label,
+        _likelihood,
+        is_em=False,
+        gm=gm,
+        gm_per_type=per_type,
+        identity={"score": f"{gm} likelihood", "gm": gm, "per_type": per_type},
+    )
 
 
 def load_em_ranker(path: Path, hand: str):

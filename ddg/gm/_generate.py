@@ -70,8 +70,17 @@ class _Energy:
 
     def __init__(self, hand, configs, queries, link_idx, grid, points, owner, approach=0.0):
         self.hand, self.link_idx, self.grid = hand, link_idx, grid
-        self.index = DensityIndex([qd for qds in queries for qd in qds])
-        self.first = np.cumsum([0] + [len(qds) for qds in queries])  # density id of link 0
+        # A density shared by several models (GM2's cluster prototypes) is in the index once.
+        unique: dict[int, int] = {}
+        dens: list[QueryDensity] = []
+        self.density_id = np.full((len(queries), max(len(qds) for qds in queries)), -1)
+        for m, qds in enumerate(queries):
+            for k, qd in enumerate(qds):
+                if id(qd) not in unique:
+                    unique[id(qd)] = len(dens)
+                    dens.append(qd)
+                self.density_id[m, k] = unique[id(qd)]
+        self.index = DensityIndex(dens)
         # The configuration models, stacked: (M, G, D) centres, (M, G) log weights, (M,) σ.
         g = max(c.n_gamma for c in configs)
         self.centres = np.zeros((len(configs), g, hand.n_joints))
@@ -103,7 +112,7 @@ class _Energy:
         cand = np.repeat(np.arange(len(mid)), n_links)
         k = np.arange(len(cand)) - np.repeat(np.cumsum(n_links) - n_links, n_links)
         link = np.concatenate([np.asarray(self.link_idx[m]) for m in mid])
-        den = self.first[mid[cand]] + k
+        den = self.density_id[mid[cand], k]
         o = np.argsort(den, kind="stable")  # by density: the tree's memory is walked in order
         return cand[o], link[o], den[o]
 
@@ -182,24 +191,31 @@ def generate_grasps_batch(
     models: list[tuple[ConfigModel, list[QueryDensity], np.ndarray]],
     rngs: list,
     params: GM1Params | None = None,
-    n_keep: int = 10,
+    n_keep: int | list[int] = 10,
     grid: PenetrationGrid | None = None,
     hand_pts: tuple[np.ndarray, np.ndarray] | None = None,
+    n_candidates: list[int] | None = None,
 ) -> list[Candidates]:
     """:func:`generate_grasps` for several grasp models at once, one batch for all candidates.
 
     ``models`` holds (config, queries, masses) per grasp model and ``rngs`` a Generator or seed
     for each; model m's grasps depend on ``rngs[m]`` only (its own draws, in the same order as
-    a search of that model alone), so the same seeds give the same grasps.
+    a search of that model alone), so the same seeds give the same grasps. ``n_keep`` and
+    ``n_candidates`` (default ``params.n_candidates``) may be given per model.
     """
     params = params or GM1Params()
     if len(rngs) != len(models):
         raise ConfigError(f"one rng per grasp model: got {len(rngs)} for {len(models)} models")
     gens = [as_generator(r) for r in rngs]
-    n = max(params.n_candidates, n_keep)
+    keeps = [n_keep] * len(models) if isinstance(n_keep, int | np.integer) else list(n_keep)
+    starts = n_candidates or [params.n_candidates] * len(models)
+    if len(keeps) != len(models) or len(starts) != len(models):
+        raise ConfigError(f"n_keep and n_candidates need one value per grasp model ({len(models)})")
     link_idx = [[hand.links.index(qd.link) for qd in qds] for _, qds, _ in models]
     pos, R, q = [], [], []
-    for (config, qds, masses), g, li in zip(models, gens, link_idx, strict=True):
+    for (config, qds, masses), g, li, n0, nk in zip(models, gens, link_idx, starts, keeps,
+                                                    strict=True):  # fmt: skip
+        n = max(n0, nk)
         p = np.asarray(masses, dtype=np.float64)
         k = g.choice(len(qds), size=n, p=p / p.sum())
         s = np.empty((n, 4, 4))
@@ -216,7 +232,7 @@ def generate_grasps_batch(
         R.append(T_world_wrist[:, :3, :3])
         q.append(qm)
     pos, R, q = np.concatenate(pos), np.concatenate(R), np.concatenate(q)
-    mid = np.repeat(np.arange(len(models)), n)
+    mid = np.repeat(np.arange(len(models)), [max(a, b) for a, b in zip(starts, keeps, strict=True)])
     pts, owner = hand_pts if hand_pts is not None else (None, None)
     configs = [c for c, _, _ in models]
     approach = params.approach_distance if params.approach_table else 0.0
@@ -239,7 +255,7 @@ def generate_grasps_batch(
             keep = []
             for m in range(len(models)):  # ≤ 10 models
                 idx = np.flatnonzero(mid == m)
-                km = max(n_keep, int(np.ceil(prune[step] * len(idx))))
+                km = max(keeps[m], int(np.ceil(prune[step] * len(idx))))
                 keep.append(idx[np.argsort(-e[idx], kind="stable")[:km]])
             best = np.concatenate(keep)
             pos, R, q, e, T, mid = pos[best], R[best], q[best], e[best], T[best], mid[best]
@@ -286,7 +302,7 @@ def generate_grasps_batch(
     for m in range(len(models)):
         idx = np.flatnonzero(mid == m)
         # Clear paths first, each group best energy first (lexsort: last key is primary).
-        best = idx[np.lexsort((-e[idx], ~clear[idx]))[:n_keep]]
+        best = idx[np.lexsort((-e[idx], ~clear[idx]))[: keeps[m]]]
         grasps = np.concatenate([pos[best], matrix_to_quat(R[best]), q[best]], axis=1)
         out.append(Candidates(grasps, e[best]))
     return out

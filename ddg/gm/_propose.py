@@ -174,16 +174,9 @@ class GM1:
             SensingError: an empty, malformed or too small cloud, or too few valid features.
         """
         p = self.params
-        pts = check_cloud(cloud_points, p)
-        vp = np.asarray(viewpoint, dtype=np.float64)
-        if vp.shape != (3,):
-            raise SensingError(f"viewpoint must be (3,) metres; got {vp.shape}")
-        if not (isinstance(per_type, int | np.integer) and per_type >= 1):
-            raise ConfigError(f"per_type must be an int >= 1; got {per_type!r}")
+        om, grid = self._object(cloud_points, viewpoint, per_type)
         g = as_generator(rng)
         seeds = g.integers(0, 2**63, size=(len(self.models), 2))
-        om = object_model(pts, vp, None, p)
-        grid = PenetrationGrid.build(om, p)
         grasps, energy, model_idx = [], [], []
         dens = {"p": [], "w": [], "m": [], "l": []}
         per_model = []
@@ -203,6 +196,23 @@ class GM1:
             energy.append(cand.energy)
             model_idx.append(np.full(len(cand.energy), m))
         grasps, energy, model_idx = map(np.concatenate, (grasps, energy, model_idx))
+        return self._proposals(grasps, energy, model_idx, per_type, dens)
+
+    def _object(self, cloud_points, viewpoint, per_type) -> tuple:
+        """(object model, penetration grid) of a checked cloud; bad input is one clear error."""
+        p = self.params
+        pts = check_cloud(cloud_points, p)
+        vp = np.asarray(viewpoint, dtype=np.float64)
+        if vp.shape != (3,):
+            raise SensingError(f"viewpoint must be (3,) metres; got {vp.shape}")
+        if not (isinstance(per_type, int | np.integer) and per_type >= 1):
+            raise ConfigError(f"per_type must be an int >= 1; got {per_type!r}")
+        om = object_model(pts, vp, None, p)
+        return om, PenetrationGrid.build(om, p)
+
+    def _proposals(self, grasps, energy, model_idx, per_type: int, dens: dict) -> Proposals:
+        """The best ``per_type`` grasps of each grasp type, ranked by energy, with trajectories
+        (``dens``: the query densities' rows as lists ``p``, ``w``, ``m``, ``l``)."""
         types = np.array([self.models[m].grasp_type for m in model_idx])
         keep = np.zeros(len(energy), bool)
         for t in np.unique(types):  # ≤ 10 grasp types

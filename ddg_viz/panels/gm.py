@@ -1,7 +1,7 @@
 """Generative model: the top-k candidate hands under the current ranking (meshes, or line
 skeletons that stay readable at 10–100), coloured with a colour bar, a score threshold, the
 selected candidate's facts (its proposing and EM-paired views), the query densities per grasp
-type and link, and a live GM1 "Propose" on the shown view.
+type and link, and a live "Propose" on the shown view with GM1 or GM2.
 
 Glyphs: "auto" draws meshes up to :data:`MESH_MAX` hands and skeletons beyond; the selected
 candidate is always a mesh, opaque, so it stands out of the others.
@@ -25,6 +25,8 @@ from ddg_viz._render import NO_SHADOWS
 from ddg_viz._scene_data import Candidates
 from ddg_viz.panels._base import Panel
 
+GM_CHOICES = {"GM1": ("gm1", 10), "GM2": ("gm2", 50)}
+"""Propose's generative models: label → (shipped GM, grasps kept per type, the paper's)."""
 ALL_LINKS = "(all links)"
 PICK = "(pick a candidate)"
 GLYPHS = ("auto", "hand mesh", "skeleton")
@@ -66,7 +68,14 @@ class GMPanel(Panel):
         self.gui_densities = self.gui.add_checkbox("Query densities", lay.layers["densities"])
         self.gui_type = self.gui.add_dropdown("Grasp type", GRASP_TYPES)
         self.gui_link = self.gui.add_dropdown("Link", (ALL_LINKS,))
-        self.gui_propose = self.gui.add_button("Propose (GM1 on this view)")
+        self.gui_gm = self.gui.add_dropdown(
+            "Generative model",
+            tuple(GM_CHOICES),
+            initial_value="GM1",
+            hint="GM1: one model per demonstration, 10 grasps per type; GM2: view-based models "
+            "with clustered contacts, 50 per type (learned on first use, about 30 s)",
+        )
+        self.gui_propose = self.gui.add_button("Propose on this view")
         self.gui_progress = self.gui.add_markdown("")
         self.hands: list = []
         self.shown: np.ndarray = np.zeros(0, np.int64)
@@ -291,17 +300,19 @@ class GMPanel(Panel):
                         )
                     )
 
-    # -- live GM1 ----------------------------------------------------------------------------
+    # -- live GM1 / GM2 ----------------------------------------------------------------------
 
     def propose(self) -> Candidates:
-        """Run GM1 on the shown view's cloud and make its proposals the candidates; the replay
-        and tuning of the previous candidates are cleared (they no longer apply)."""
+        """Run the chosen GM on the shown view's cloud and make its proposals the candidates;
+        the replay and tuning of the previous candidates are cleared (they no longer apply)."""
         s = self.s
         b, vid = s.bundle, s.view_id
         if b is None or vid is None:
             raise DdgError("open a scene first")
-        gm = s.app.gm1()
-        props = gm.propose(b.cloud(vid), b.view(vid).T_world_cam[:3, 3], rng=0, per_type=10)
+        label = self.gui_gm.value
+        name, per_type = GM_CHOICES[label]
+        gm = s.app.gm(name)
+        props = gm.propose(b.cloud(vid), b.view(vid).T_world_cam[:3, 3], rng=0, per_type=per_type)
         m = len(props)
         cands = Candidates(
             waypoints=np.asarray(props.waypoints),
@@ -313,7 +324,7 @@ class GMPanel(Panel):
             grasp_id=np.full(m, -1),
             view_id=np.full(m, vid),
             stored_em={},
-            source="GM1 live",
+            source=f"{label} live",
             proposals=props,
             proposing_view=int(vid),
         )
@@ -323,13 +334,15 @@ class GMPanel(Panel):
                 p.on_scene()
         s.set_candidates(cands)
         self.draw_densities()
-        s.notify("Propose", f"GM1 proposed {m} grasps on view {vid}")
+        s.notify("Propose", f"{label} proposed {m} grasps on view {vid}")
         return cands
 
     def propose_async(self) -> None:
         if self.worker is not None and self.worker.is_alive():
-            self.s.notify("Propose", "GM1 is already running for this page")
+            self.s.notify("Propose", "a GM is already running for this page")
             return
+
+        label = self.gui_gm.value
 
         def run() -> None:
             t0 = time.perf_counter()
@@ -339,7 +352,7 @@ class GMPanel(Panel):
             def tick() -> None:
                 while not done.wait(0.5):
                     self.gui_progress.content = (
-                        f"GM1 searching… {time.perf_counter() - t0:.0f} s "
+                        f"{label} searching… {time.perf_counter() - t0:.0f} s "
                         "(about 10–30 s on 2 cores)"
                     )
 
@@ -348,7 +361,7 @@ class GMPanel(Panel):
                 cands = self.s.guard("Propose", self.propose)
                 took = time.perf_counter() - t0
                 self.gui_progress.content = (
-                    f"GM1 proposed {len(cands)} grasps in {took:.1f} s" if cands else ""
+                    f"{label} proposed {len(cands)} grasps in {took:.1f} s" if cands else ""
                 )
             finally:
                 done.set()
