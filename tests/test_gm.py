@@ -282,6 +282,18 @@ def test_the_whole_approach_path_is_checked_against_the_table(model, near_view, 
             assert runs[0].likelihood[j[0]] == pytest.approx(runs[12].likelihood[i], abs=1e-6)
 
 
+def test_grasps_that_touch_the_table_on_their_approach_are_not_proposed(model, near_view, hand):
+    high = dataclasses.replace(FAST, n_candidates=20, table_z=0.02)  # 6 of 10 kept dip below
+    pts, vp = near_view.cloud.points, near_view.view.position
+    kept = GM1([model], high).propose(pts, vp, 0, per_type=10)
+    assert np.all(_path_low(kept, hand, high) >= high.table_z - 1e-9)
+    every = GM1([model], dataclasses.replace(high, drop_table_contacts=False))
+    full = every.propose(pts, vp, 0, per_type=10)
+    assert len(full) > len(kept) and np.any(_path_low(full, hand, high) < high.table_z)
+    with pytest.raises(SensingError, match="touches the table on its approach"):
+        GM1([model], dataclasses.replace(high, table_z=1.0)).propose(pts, vp, 0, per_type=10)
+
+
 @pytest.mark.parametrize("n", [0, 10, 249])
 def test_propose_rejects_an_empty_or_too_small_cloud(model, n):
     pts = np.random.default_rng(0).normal(0, 0.03, (n, 3)) + [0, 0, 0.06]

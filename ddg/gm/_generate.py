@@ -45,10 +45,12 @@ _LOG_2PI = float(np.log(2.0 * np.pi))
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Candidates:
-    """Grasps sorted best first: ``grasps`` (M, 7+D) wrist pose + joints, ``energy`` (M,) log."""
+    """Grasps sorted best first: ``grasps`` (M, 7+D) wrist pose + joints, ``energy`` (M,) log,
+    ``clear`` (M,) bool: the hand points stay above the table along the whole approach."""
 
     grasps: np.ndarray
     energy: np.ndarray
+    clear: np.ndarray | None = None
 
 
 def _rodrigues(w: np.ndarray) -> np.ndarray:
@@ -304,5 +306,5 @@ def generate_grasps_batch(
         # Clear paths first, each group best energy first (lexsort: last key is primary).
         best = idx[np.lexsort((-e[idx], ~clear[idx]))[: keeps[m]]]
         grasps = np.concatenate([pos[best], matrix_to_quat(R[best]), q[best]], axis=1)
-        out.append(Candidates(grasps, e[best]))
+        out.append(Candidates(grasps, e[best], clear[best]))
     return out

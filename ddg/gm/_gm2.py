@@ -227,8 +227,9 @@ class GM2(GM1):
         grasps = np.concatenate([c.grasps for _, c in cands])
         energy = np.concatenate([c.energy for _, c in cands])
         model_idx = np.concatenate([np.full(len(c.energy), m) for m, c in cands])
+        clear = np.concatenate([c.clear for _, c in cands])
         energy = energy - 0.5 * q.evaluation_weight * self.contact_divergence(grasps, model_idx, om)
-        return self._proposals(grasps, energy, model_idx, per_type, self._densities(qds))
+        return self._proposals(grasps, energy, model_idx, clear, per_type, self._densities(qds))
 
     def contact_divergence(self, grasps: np.ndarray, model_idx: np.ndarray, om) -> np.ndarray:
         """(M,) Σ_i D(M_i‖O | T_i) over each grasp's contact links (its model's prototypes)."""

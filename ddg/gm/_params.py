@@ -114,6 +114,13 @@ class GM1Params:
     approach expert of ``approach_table`` checks the whole path; 0 or 1: the first waypoint
     only). Needs ``approach_table``."""
 
+    drop_table_contacts: bool = True
+    """Leave out of the proposals every grasp whose hand points go below ``table_z`` anywhere
+    on its approach path (the ``approach_path_checks`` poses, the grasp included): the table's
+    plane is known, so such a grasp is not proposed (ours, chosen on val: on 2,000 simulated GM1
+    candidates of 20 val cases the check flagged 317, all 238 table collisions among them, and
+    32 of the 446 successes)."""
+
     # Trajectory.
     approach_distance: float = 0.1
     """Wrist back-off along −palm normal at the first waypoint, m (the brief: 0.1)."""

@@ -177,7 +177,7 @@ class GM1:
         om, grid = self._object(cloud_points, viewpoint, per_type)
         g = as_generator(rng)
         seeds = g.integers(0, 2**63, size=(len(self.models), 2))
-        grasps, energy, model_idx = [], [], []
+        grasps, energy, model_idx, clear = [], [], [], []
         dens = {"p": [], "w": [], "m": [], "l": []}
         per_model = []
         for m, model in enumerate(self.models):  # ≤ 10 models; their searches run in one batch
@@ -195,8 +195,9 @@ class GM1:
             grasps.append(cand.grasps)
             energy.append(cand.energy)
             model_idx.append(np.full(len(cand.energy), m))
-        grasps, energy, model_idx = map(np.concatenate, (grasps, energy, model_idx))
-        return self._proposals(grasps, energy, model_idx, per_type, dens)
+            clear.append(cand.clear)
+        grasps, energy, model_idx, clear = map(np.concatenate, (grasps, energy, model_idx, clear))
+        return self._proposals(grasps, energy, model_idx, clear, per_type, dens)
 
     def _object(self, cloud_points, viewpoint, per_type) -> tuple:
         """(object model, penetration grid) of a checked cloud; bad input is one clear error."""
@@ -210,10 +211,20 @@ class GM1:
         om = object_model(pts, vp, None, p)
         return om, PenetrationGrid.build(om, p)
 
-    def _proposals(self, grasps, energy, model_idx, per_type: int, dens: dict) -> Proposals:
+    def _proposals(self, grasps, energy, model_idx, clear, per_type: int, dens: dict) -> Proposals:
         """The best ``per_type`` grasps of each grasp type, ranked by energy, with trajectories
-        (``dens``: the query densities' rows as lists ``p``, ``w``, ``m``, ``l``)."""
-        types = np.array([self.models[m].grasp_type for m in model_idx])
+        (``dens``: the query densities' rows as lists ``p``, ``w``, ``m``, ``l``); with
+        ``drop_table_contacts`` only the grasps whose approach is ``clear`` of the table."""
+        if self.params.drop_table_contacts and clear is not None:
+            ok = np.asarray(clear, bool)
+            grasps, energy, model_idx = grasps[ok], energy[ok], model_idx[ok]
+            if not len(grasps):
+                raise SensingError(
+                    f"every one of the {len(ok)} grasps found touches the table on its approach; "
+                    "nothing to propose for this view (an object too flat or too low to grasp "
+                    "from it)"
+                )
+        types = np.array([self.models[m].grasp_type for m in model_idx], dtype=int)
         keep = np.zeros(len(energy), bool)
         for t in np.unique(types):  # ≤ 10 grasp types
             idx = np.flatnonzero(types == t)
