@@ -24,6 +24,7 @@ from ddg.eval import (
     gea_evaluation,
     gm_variant,
     mcnemar_p,
+    on_gm,
     pairwise_tests,
     tune_variant,
     variant_rows,
@@ -231,14 +232,23 @@ def test_an_ensemble_variant_of_the_shipped_ems_is_an_em_variant_that_cannot_be_
     assert not (tmp_path / "x" / "cases.jsonl").exists()
 
 
-def test_v2_picks_gm2s_top_grasp_on_the_same_case_view(tmp_path):
+def test_v2_picks_gm2s_top_grasp_on_the_same_case_view(tmp_path, capsys):
     """The paper's V2: GM2 proposes on the case's own view; its top-ranked grasp is simulated
     and paired with V1 case by case; it has no EM metrics (its candidates are not GM1's)."""
     v2 = gm_variant("V2", "GM2", gm="gm2", per_type=1)
+    v9 = on_gm(em_variant("V9", EM), "V9", "gm2", per_type=1)  # EM1 ranking GM2's proposals
+    assert v9.label.startswith("GM2+") and v9.is_em
     config = GEAConfig(n_cases=1, full_cases=1, per_type=1)
-    report = gea_evaluation([gm_variant(), v2], tmp_path / "run", config, progress=False)
+    report = gea_evaluation([gm_variant(), v2, v9], tmp_path / "run", config, progress=False)
     rows = {r["name"]: r for r in report.summary["variants"]}
-    assert rows["V2"]["n"] == rows["V1"]["n"] == 1 and rows["V2"]["classification"] is None
+    assert rows["V2"]["n"] == rows["V1"]["n"] == rows["V9"]["n"] == 1
+    assert rows["V2"]["classification"] is None and rows["V9"]["classification"] is None
+    assert (
+        report.records[0]["picks"]["V9"]["n_candidates"]
+        == report.records[0]["picks"]["V2"]["n_candidates"]
+    )  # the same GM2 proposals, ranked by the EM
+    with pytest.raises(ConfigError, match="not an EM variant of GM1's candidates"):
+        tune_variant("ga1", v9)
     (case,) = report.records
     pick = case["picks"]["V2"]
     assert pick["gm"] == "gm2" and pick["outcome"] in ("success", "failure", "collided")
@@ -246,5 +256,29 @@ def test_v2_picks_gm2s_top_grasp_on_the_same_case_view(tmp_path):
     ident = json.loads((tmp_path / "run" / "config.json").read_text())
     assert ident["variants"][1]["own_gm"].startswith("gm2-")
     with pytest.raises(ConfigError, match="variant V2 per_type: recorded 1, now 50"):
-        gea_evaluation([gm_variant(), gm_variant("V2", "GM2", gm="gm2")], tmp_path / "run",
+        gea_evaluation([gm_variant(), gm_variant("V2", "GM2", gm="gm2"), v9], tmp_path / "run",
                        config, progress=False)  # fmt: skip
+    assert main(["eval-gea", "--out", str(tmp_path / "x"), "--gm2-em", f"V9={EM}"]) == 2
+    assert "--gm2-em ranks GM2's proposals: give --gm2 too" in capsys.readouterr().err
+
+
+def test_a_variant_whose_own_gm_proposes_nothing_fails_that_case(monkeypatch):
+    """GM2 finding no grasp clear of the table on a case's view is V2's failure on that case
+    (cause no_proposal); the case stays, so V1 and V2 remain paired."""
+    from ddg.errors import SensingError
+    from ddg.eval._gea import NO_PROPOSAL, _pick_outcomes, _prepare
+
+    class Nothing:
+        def propose(self, *args, **kwargs):
+            raise SensingError("every one of the 9 grasps found touches the table")
+
+    config = GEAConfig(n_cases=1, full_cases=0, per_type=1)
+    ctx = {"config": config, "variants": [gm_variant(), gm_variant("V2", "GM2", gm="gm2")],
+           "gm": None, "own_gms": {"gm2": Nothing()}}  # fmt: skip
+    rec = _prepare(0, "mug_021-0", ctx)
+    _pick_outcomes(rec, rec["sims"])
+    assert rec["picks"]["V2"]["outcome"] == "failure"
+    assert rec["picks"]["V2"]["cause"] == NO_PROPOSAL and "touches the table" in rec["picks"][
+        "V2"]["why"]  # fmt: skip
+    assert len(rec["sims"]) == 1 and rec["picks"]["V1"]["outcome"] in ("success", "failure",
+                                                                        "collided")  # fmt: skip

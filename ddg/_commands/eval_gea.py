@@ -26,6 +26,11 @@ class EvalGea:
     gm2: bool = False
     """Also V2 (the paper's GM2 alone): GM2 proposes on each case's view, 50 per grasp type,
     and its top-ranked grasp is simulated (paired with every other variant)."""
+    gm2_em: Annotated[list[str], tyro.conf.UseAppendAction] = dataclasses.field(
+        default_factory=list
+    )
+    """An EM variant NAME=SPEC (as --em, repeatable) that ranks GM2's proposals instead of
+    GM1's (the paper's V9-V11); needs --gm2."""
     tune: list[str] = dataclasses.field(default_factory=list)
     """Tuning variants GA1 GA2 GA3 SA1 SA2 SA3 (the paper's V12-V17) of the --tune-em top grasp."""
     tune_em: str | None = None
@@ -51,10 +56,9 @@ class EvalGea:
         from ddg.errors import ConfigError, known
         from ddg.eval import (
             GEAConfig,
-            em_variant,
-            ensemble_variant,
             gea_evaluation,
             gm_variant,
+            on_gm,
             tune_variant,
         )
 
@@ -67,23 +71,13 @@ class EvalGea:
         if self.gm2:
             variants.append(gm_variant("V2", "GM2", gm="gm2"))
         for spec in self.em:
-            name, sep, path = spec.partition("=")
-            if not sep or not name or not path:
-                raise ConfigError(f"--em {spec!r}: expected NAME=PATH, e.g. V4=em1.safetensors")
-            if name in {v.name for v in variants}:
-                raise ConfigError(f"--em {spec!r}: variant name {name} is already taken")
-            combine, colon, paths = path.partition(":")
-            if not colon or combine not in ("prob", "logit"):
-                combine, paths = "prob", path
-            parts = paths.split("+")
-            if len(parts) > 1 and not all(parts):
-                raise ConfigError(f"--em {spec!r}: expected NAME=PATH1+PATH2 (no empty path)")
-            if len(parts) > 1:
-                members = [Path(p) for p in parts]
-                variants.append(ensemble_variant(name, members, self.hand, combine))
-            else:
-                variants.append(em_variant(name, Path(path), hand=self.hand))
-        ems = {v.name: v for v in variants if v.is_em}
+            variants.append(self._em_variant(spec, "--em", {v.name for v in variants}))
+        if self.gm2_em and not self.gm2:
+            raise ConfigError("--gm2-em ranks GM2's proposals: give --gm2 too")
+        for spec in self.gm2_em:
+            v = self._em_variant(spec, "--gm2-em", {v.name for v in variants})
+            variants.append(on_gm(v, v.name, "gm2"))
+        ems = {v.name: v for v in variants if v.is_em and v.gm is None}
         if self.tune:
             if not ems:
                 raise ConfigError("--tune needs an EM variant to tune against: give --em NAME=PATH")
@@ -114,3 +108,23 @@ class EvalGea:
         for key in ("report_md", "report_json", "dominance", "success_vs_rank"):
             print(f"  {report.files[key]}")
         return 0
+
+    def _em_variant(self, spec: str, flag: str, taken: set[str]):
+        """The EM variant of ``NAME=PATH``, ``NAME=A+B`` or ``NAME=logit:A+B``."""
+        from ddg.errors import ConfigError
+        from ddg.eval import em_variant, ensemble_variant
+
+        name, sep, path = spec.partition("=")
+        if not sep or not name or not path:
+            raise ConfigError(f"{flag} {spec!r}: expected NAME=PATH, e.g. V4=em1.safetensors")
+        if name in taken:
+            raise ConfigError(f"{flag} {spec!r}: variant name {name} is already taken")
+        combine, colon, paths = path.partition(":")
+        if not colon or combine not in ("prob", "logit"):
+            combine, paths = "prob", path
+        parts = paths.split("+")
+        if len(parts) > 1 and not all(parts):
+            raise ConfigError(f"{flag} {spec!r}: expected NAME=PATH1+PATH2 (no empty path)")
+        if len(parts) > 1:
+            return ensemble_variant(name, [Path(p) for p in parts], self.hand, combine)
+        return em_variant(name, Path(path), hand=self.hand)

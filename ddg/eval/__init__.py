@@ -36,6 +36,7 @@ from ddg.eval._gea import (
     ensemble_variant,
     gea_evaluation,
     gm_variant,
+    on_gm,
     tune_variant,
 )
 from ddg.eval._gea_stats import dominance_edges, mcnemar_p, pairwise_tests, variant_rows
@@ -77,6 +78,7 @@ __all__ = [
     "gea_evaluation",
     "gm_quality",
     "gm_variant",
+    "on_gm",
     "mcnemar_p",
     "order",
     "pairwise_tests",

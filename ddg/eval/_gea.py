@@ -52,6 +52,7 @@ from ddg.eval._gea_variants import (
     ensemble_probability,
     ensemble_variant,
     gm_variant,
+    on_gm,
     tune_variant,
 )
 
@@ -71,10 +72,13 @@ __all__ = [
     "ensemble_variant",
     "gea_evaluation",
     "gm_variant",
+    "on_gm",
     "tune_variant",
 ]
 
 CONFIG_VERSION = 1
+NO_PROPOSAL = "no_proposal"
+"""The cause of a variant's failure when its own GM proposed nothing on the case's view."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -210,9 +214,14 @@ def _prepare(pos: int, scene_id: str, ctx: dict | None = None) -> dict:
     scores, picks, grasps = {}, {}, {}
     for k, var in enumerate(variants):
         if var.gm is not None:  # its own proposals on the same view, e.g. V2 (GM2)
-            own = _own_gm(ctx, var.gm).propose(
-                v.cloud.points, v.view.position, [cfg.seed, scene.seed, 3, k], var.gm_per_type
-            )
+            try:
+                own = _own_gm(ctx, var.gm).propose(
+                    v.cloud.points, v.view.position, [cfg.seed, scene.seed, 3, k], var.gm_per_type
+                )
+            except SensingError as e:  # the case stays: this variant has no grasp, a failure
+                picks[var.name] = {"index": None, "gm": var.gm, "hash": None, "score": None,
+                                   "n_candidates": 0, "why": str(e)}  # fmt: skip
+                continue
             own = own.top(len(own))
             s = np.asarray(var.score(case, own), np.float64).reshape(-1)
             top = int(order(s)[0])
@@ -345,7 +354,8 @@ def _open_run(out: Path, ident: dict) -> dict[int, dict]:
 
 def _pick_outcomes(rec: dict, sims: dict) -> None:
     for p in rec["picks"].values():
-        p["outcome"], p["cause"] = sims[p["hash"]]
+        # No hash: the variant's own GM proposed nothing on the case's view (a failed pick).
+        p["outcome"], p["cause"] = sims[p["hash"]] if p["hash"] else ("failure", NO_PROPOSAL)
 
 
 def gea_evaluation(

@@ -167,7 +167,7 @@ def summarise(records: dict[int, dict], variants, config, scene_ids) -> dict:
     pairs = pairwise_tests(names, success)
     edges = dominance_edges(pairs)
     ranked = {v.name: [np.asarray(c["scores"][v.name], np.float64) for c in full]
-              for v in variants if v.refine is None and v.is_em}  # fmt: skip
+              for v in variants if v.refine is None and v.is_em and v.gm is None}  # fmt: skip
     n_cand = [c["n_candidates"] for c in cases]
     return {
         "n": len(cases),
@@ -186,7 +186,9 @@ def summarise(records: dict[int, dict], variants, config, scene_ids) -> dict:
         "optimal_full": {"successes": int(sum(y.any() for y in y_full)), "n": len(full)},
         "trials": int(
             sum(
-                len(c["outcomes"]) if c["full"] else len({p["hash"] for p in c["picks"].values()})
+                len(c["outcomes"])
+                if c["full"]
+                else len({p["hash"] for p in c["picks"].values() if p["hash"]})
                 for c in cases
             )
         ),

@@ -31,6 +31,7 @@ __all__ = [
     "ensemble_probability",
     "ensemble_variant",
     "gm_variant",
+    "on_gm",
     "tune_variant",
 ]
 
@@ -287,6 +288,17 @@ class _Tuner:
         return {**self.__dict__, "_hand": None}
 
 
+def on_gm(variant: Variant, name: str, gm: str = "gm2", per_type: int = 50) -> Variant:
+    """``variant``'s scorer ranking the proposals of another GM on the same case view (the
+    paper's V9-V11: an EM ranking GM2's proposals), named ``name``."""
+    if variant.refine is not None or variant.gm is not None:
+        raise ConfigError(f"variant {variant.name} cannot rank another GM's proposals")
+    return dataclasses.replace(
+        variant, name=name, label=variant.label.replace("GM1", gm.upper(), 1), gm=gm,
+        gm_per_type=per_type, identity={**variant.identity, "gm": gm, "per_type": per_type},
+    )  # fmt: skip
+
+
 def tune_variant(method: str, em: Variant, name: str | None = None, ga=None, sa=None) -> Variant:
     """GA1-3 / SA1-3 tuning of ``em``'s top candidate against its EM (the paper's V12-V17).
 
@@ -298,8 +310,11 @@ def tune_variant(method: str, em: Variant, name: str | None = None, ga=None, sa=
     m = method.lower()
     if m not in TUNE_NAMES:
         raise ConfigError(f"unknown tuning method {method!r}; known: {known(TUNE_NAMES)}")
-    if not isinstance(em.score, EMScorer):
-        raise ConfigError(f"variant {em.name} ({em.label}) is not an EM variant; tuning needs one")
+    if not isinstance(em.score, EMScorer) or em.gm is not None:
+        raise ConfigError(
+            f"variant {em.name} ({em.label}) is not an EM variant of GM1's candidates; tuning "
+            "needs one"
+        )
     cfg = ga if m.startswith("ga") else sa
     identity = {"method": m, "em": em.name, **em.identity,
                 "settings": dataclasses.asdict(cfg) if cfg is not None else "paper"}  # fmt: skip
