@@ -4,8 +4,9 @@ docs/screenshots/ (headless Debian chromium through playwright; never `playwrigh
     MUJOCO_GL=egl .venv/bin/python scripts/screenshots.py [OUT_DIR]
 
 Each workspace is put in a state a user would look at: Browse filtered to failures, a Scene
-with a candidate selected, Compare side by side with the filtered-set curves, Replay paused at
-the failure's moment, Tune after a GA1 run, Record after a recording.
+with a candidate selected (and one after a live GM2 proposal), Compare side by side with the
+filtered-set curves, Replay paused at the failure's moment, Tune after a GA1 run, Record after
+a recording.
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ from ddg_viz._defaults import DEMO_DATA, EM_CHECKPOINTS
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
         "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
 SIZES = ((1440, 900), (1024, 700))
+TAB_OF = {"GM2": "Scene"}
+"""Shots of a workspace in another state: shot name → the tab it shows."""
 
 
 def free_port() -> int:
@@ -72,6 +75,11 @@ def prepare(s, tab: str) -> None:
     elif tab == "Record":
         s.select_candidate(int(s.top(1)[0]))
         s.panels["record"].record()
+    elif tab == "GM2":  # the Scene after a live GM2 proposal, its top candidate selected
+        gm = s.panels["gm"]
+        gm.gui_gm.value = "GM2"
+        gm.propose()
+        s.select_candidate(int(s.top(1)[0]))
 
 
 def main(out: Path) -> None:
@@ -81,8 +89,8 @@ def main(out: Path) -> None:
     try:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
-            for tab in ("Browse", "Scene", "Compare", "Replay", "Tune", "Record"):
-                for w, h in SIZES:
+            for tab in ("Browse", "Scene", "GM2", "Compare", "Replay", "Tune", "Record"):
+                for w, h in SIZES[:1] if tab == "GM2" else SIZES:
                     page = browser.new_page(viewport={"width": w, "height": h})
                     page.set_default_timeout(180_000)
                     before = set(app.sessions)
@@ -96,7 +104,7 @@ def main(out: Path) -> None:
                         time.sleep(0.2)
                     s = new[0]
                     prepare(s, tab)
-                    page.get_by_role("tab", name=tab).click()
+                    page.get_by_role("tab", name=TAB_OF.get(tab, tab)).click()
                     time.sleep(4.0)  # the software renderer draws the new layers
                     path = out / f"{tab.lower()}-{w}.png"
                     page.screenshot(path=str(path))
