@@ -177,6 +177,7 @@ def test_a_killed_worker_node_loses_and_duplicates_no_scene(cluster, tmp_path):
     for r in g:
         per_scene[r["scene_id"]] = per_scene.get(r["scene_id"], 0) + 1
     assert len(per_scene) == summary["written"]
-    assert all(n == 10 for n in per_scene.values()), per_scene  # one per grasp type
+    # At most one per grasp type (fewer where a type's grasps all touch the table).
+    assert all(1 <= n <= 10 for n in per_scene.values()), per_scene
     left_out = {p.name for p in (root / "meta" / "left_out").glob("*")}
     assert not left_out & set(per_scene), "a scene is both written and left out"
