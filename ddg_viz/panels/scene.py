@@ -105,8 +105,9 @@ class ScenePanel(Panel):
             f"| object | {r['object_id']} ({r['class']}, {r['split']}) |\n"
             f"| scale / mass / friction | {r['scale']:.2f} / {r['mass']:.3f} kg"
             f" / {r['friction']:.2f} |\n"
-            f"| GM | {r['gm']}, proposed from view {PROPOSING_VIEW} (I0) |\n"
-            f"| views / grasps | {len(b.views)} / {len(c)} ({succ} success) |"
+            f"| views | {len(b.views)} |\n"
+            f"| stored grasps | {len(c)} by {r['gm']} from view {PROPOSING_VIEW} (I0), "
+            f"{succ} success |"
         )
         for h in self.nodes.values():
             h.remove()
