@@ -12,7 +12,7 @@ import pytest
 from ddg.capture import capture_scene
 from ddg.cli import main
 from ddg.errors import ConfigError, DdgError
-from ddg.geometry import quat_to_matrix
+from ddg.geometry import pose_to_matrix
 from ddg.gm import GM1Params, Proposals, learn_contact_models, object_model, transfer
 from ddg.gm._cluster import affinity_propagation
 from ddg.gm._divergence import (
@@ -117,8 +117,7 @@ def test_conservative_transfer_keeps_gm1_draws_and_moves_weight_to_matching_cont
     assert np.array_equal(transfer_conservative(cm, s, om, 3, p, q0).positions, plain.positions)
     cons = transfer_conservative(cm, s, om, 3, p, q)
     assert np.isclose(cons.weights.sum(), 1.0) and len(cons) <= len(plain)
-    T = np.zeros((len(cons), 4, 4))
-    T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = quat_to_matrix(cons.quats), cons.positions, 1.0
+    T = pose_to_matrix(cons.positions, cons.quats)
     d = divergence_at_poses(s, T, om, KernelScales(p.sigma_p, q.sigma_normal, p.sigma_r, q.cutoff))
     # The weight now falls with the divergence: the better matched half holds more mass.
     low = d <= np.median(d)

@@ -271,6 +271,8 @@ class _Inline:
 
 
 def _identity(config: GEAConfig, variants: Sequence[Variant], gm) -> dict:
+    from ddg.gm._pretrained import default_gm_key
+
     return {
         "format": "ddg-eval-gea",
         "version": CONFIG_VERSION,
@@ -287,18 +289,12 @@ def _identity(config: GEAConfig, variants: Sequence[Variant], gm) -> dict:
                 "is_em": v.is_em,
                 "tuned": v.refine is not None,
                 **v.identity,
-                **({"own_gm": _gm_identity(v.gm, config.hand)} if v.gm else {}),
+                # The shipped GM's cache key: a changed demonstration or parameter is a new run.
+                **({"own_gm": default_gm_key(v.gm, config.hand)} if v.gm else {}),
             }
             for v in variants
         ],
     }
-
-
-def _gm_identity(name: str, hand: str) -> str:
-    """The shipped GM's cache key: a changed demonstration or parameter is another run."""
-    from ddg.gm._pretrained import default_gm_key
-
-    return default_gm_key(name, hand)
 
 
 def _differences(old: dict, new: dict) -> list[str]:

@@ -27,6 +27,7 @@ Readings (the paper names the three pieces but not their formulas):
 from __future__ import annotations
 
 import dataclasses
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -87,13 +88,10 @@ class ContactSketch:
         return cls(cm.link, T_link_feature[j, :3, 3].copy(), T_link_feature[j, :3, 2].copy(),
                    np.asarray(cm.curvatures, np.float64)[j].copy())  # fmt: skip
 
-    @property
+    @cached_property
     def tree(self) -> cKDTree:
-        t = self.__dict__.get("_tree")
-        if t is None:
-            t = cKDTree(self.points)
-            object.__setattr__(self, "_tree", t)
-        return t
+        """cKDTree over the link-frame feature positions."""
+        return cKDTree(self.points)
 
 
 def _matched(pa, na, ra, pb, nb, rb, tree: cKDTree, s: KernelScales) -> np.ndarray:

@@ -45,7 +45,7 @@ import numpy as np
 from scipy.special import logsumexp
 
 from ddg.errors import ConfigError, DdgError, SensingError
-from ddg.geometry import as_generator, quat_to_matrix
+from ddg.geometry import as_generator, pose_to_matrix
 from ddg.gm._cluster import affinity_propagation
 from ddg.gm._config_model import ConfigModel
 from ddg.gm._contact import ContactModel, learn_contact_models
@@ -58,7 +58,7 @@ from ddg.gm._divergence import (
 )
 from ddg.gm._generate import generate_grasps_batch
 from ddg.gm._gm2_params import GM2Params
-from ddg.gm._model import _CONTACT_FIELDS, GraspModel, _load_npz, _save_npz
+from ddg.gm._model import _CONFIG_FIELDS, _CONTACT_FIELDS, GraspModel, _load_npz, _save_npz
 from ddg.gm._object_model import ObjectModel, object_model
 from ddg.gm._params import GM1Params
 from ddg.gm._propose import GM1, Proposals
@@ -152,10 +152,7 @@ def transfer_conservative(
     qd = transfer(cm, om, rng, dataclasses.replace(p, n_query_kernels=q.query_kernels))
     if q.transfer_weight == 0:
         return qd
-    T = np.zeros((len(qd), 4, 4))
-    T[:, :3, :3] = quat_to_matrix(qd.quats)
-    T[:, :3, 3] = qd.positions
-    T[:, 3, 3] = 1.0
+    T = pose_to_matrix(qd.positions, qd.quats)
     lw = qd.log_weights - 0.5 * q.transfer_weight * divergence_at_poses(sketch, T, om,
                                                                          _scales(p, q))  # fmt: skip
     lw = lw - logsumexp(lw)
@@ -213,8 +210,7 @@ class GM2(GM1):
                for i in used}  # fmt: skip
         types = np.array([m.grasp_type for m in self.models])
         n_of_type = {int(t): int(np.sum(types == t)) for t in np.unique(types)}
-        per_model = [(m.config, [qds[i] for i in ids], np.array([self.prototypes[i].mass
-                                                                  for i in ids]))
+        per_model = [(m.config, [qds[i] for i in ids], m.masses)  # its contacts: prototypes
                      for m, ids in zip(self.models, self.proto_ids, strict=True)]  # fmt: skip
         # One batch; a model's candidates and survivors are its type's budget / its type's models.
         share = [n_of_type[int(t)] for t in types]
@@ -223,11 +219,10 @@ class GM2(GM1):
         out = generate_grasps_batch(self.hand, per_model, list(seeds[: len(self.models)]), p,
                                     n_keep=keeps, grid=grid, hand_pts=self._hand_pts,
                                     n_candidates=starts)  # fmt: skip
-        cands = list(enumerate(out))
-        grasps = np.concatenate([c.grasps for _, c in cands])
-        energy = np.concatenate([c.energy for _, c in cands])
-        model_idx = np.concatenate([np.full(len(c.energy), m) for m, c in cands])
-        clear = np.concatenate([c.clear for _, c in cands])
+        grasps = np.concatenate([c.grasps for c in out])
+        energy = np.concatenate([c.energy for c in out])
+        model_idx = np.concatenate([np.full(len(c.energy), m) for m, c in enumerate(out)])
+        clear = np.concatenate([c.clear for c in out])
         energy = energy - 0.5 * q.evaluation_weight * self.contact_divergence(grasps, model_idx, om)
         return self._proposals(grasps, energy, model_idx, clear, per_type, self._densities(qds))
 
@@ -253,11 +248,7 @@ class GM2(GM1):
                 if (model.grasp_type, i) in seen:
                     continue
                 seen.add((model.grasp_type, i))
-                qd = qds[i]
-                rows["p"].append(qd.positions.astype(np.float32))
-                rows["w"].append(qd.weights.astype(np.float32))
-                rows["m"].append(np.full(len(qd), m))
-                rows["l"].append(np.full(len(qd), self.hand.links.index(qd.link)))
+                self._add_density(rows, m, qds[i])
         return rows
 
     def save(self, path: str | Path) -> Path:
@@ -295,10 +286,7 @@ class GM2(GM1):
             models, ids = [], []
             for m, mm in enumerate(meta["models"]):
                 config = ConfigModel.from_arrays(
-                    {
-                        k: a[f"model{m}/config/{k}"]
-                        for k in ("grasp", "pregrasp", "lower", "upper", "scalars")
-                    }  # fmt: skip
+                    {k: a[f"model{m}/config/{k}"] for k in _CONFIG_FIELDS}
                 )
                 ids.append(tuple(mm["prototypes"]))
                 models.append(GraspModel(mm["name"], int(mm["grasp_type"]), meta["hand"],

@@ -28,6 +28,7 @@ __all__ = ["MODEL_FORMAT_VERSION", "GraspModel", "learn_grasp_model"]
 
 MODEL_FORMAT_VERSION = 1
 _CONTACT_FIELDS = ("u", "curvatures", "weights", "points", "distances")
+_CONFIG_FIELDS = ("grasp", "pregrasp", "lower", "upper", "scalars")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -87,12 +88,7 @@ class GraspModel:
                     f"{where}: grasp model format {meta['format_version']} is newer than this ddg "
                     f"reads ({MODEL_FORMAT_VERSION}); upgrade ddg"
                 )
-            config = ConfigModel.from_arrays(
-                {
-                    k: a[f"{prefix}config/{k}"]
-                    for k in ("grasp", "pregrasp", "lower", "upper", "scalars")
-                }
-            )
+            config = ConfigModel.from_arrays({k: a[f"{prefix}config/{k}"] for k in _CONFIG_FIELDS})
             contacts = tuple(
                 ContactModel(link, *(a[f"{prefix}contact/{i}/{f}"] for f in _CONTACT_FIELDS))
                 for i, link in enumerate(meta["links"])

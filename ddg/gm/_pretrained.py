@@ -41,6 +41,20 @@ def _cache_key(hand: str, *param_dicts: dict) -> str:
     return h.hexdigest()[:16]
 
 
+def _key(name: str, hand: str, params: GM1Params | None = None, gm2_params=None) -> str:
+    """The cache hash of GM ``name`` ("gm1" or "gm2") learned with these parameters."""
+    from ddg.errors import ConfigError
+    from ddg.gm._gm2_params import GM2Params
+
+    params = params or GM1Params()
+    if name == "gm1":
+        return _cache_key(hand, params.to_dict())
+    if name == "gm2":
+        q = gm2_params or GM2Params()
+        return _cache_key(hand, params.to_dict(), q.to_dict(), {"gm": 2})
+    raise ConfigError(f"unknown generative model {name!r}; known: gm1, gm2")
+
+
 def default_gm1(hand: str = "dlr2", params: GM1Params | None = None):
     """GM1 with a grasp model per shipped demonstration of ``hand`` (learned once, then cached)."""
     from ddg.gm._model import learn_grasp_model
@@ -49,7 +63,7 @@ def default_gm1(hand: str = "dlr2", params: GM1Params | None = None):
 
     params = params or GM1Params()
     demos = load_demonstrations(hand)  # validates the files before anything is learned
-    path = _cache_dir() / f"gm1-{hand}-{_cache_key(hand, params.to_dict())}.npz"
+    path = _cache_dir() / f"gm1-{hand}-{_key('gm1', hand, params)}.npz"
     if path.is_file():
         return GM1.load(path)
     models = [learn_grasp_model(d, params=params) for d in demos]
@@ -62,13 +76,10 @@ def default_gm2(hand: str = "dlr2", params: GM1Params | None = None, gm2_params=
     """GM2 learned from the shipped demonstrations of ``hand`` (view models of each, clustered
     contact models; learned once, about half a minute, then cached like GM1)."""
     from ddg.gm._gm2 import GM2, learn_gm2
-    from ddg.gm._gm2_params import GM2Params
     from ddg.gm.demos import load_demonstrations
 
-    params, gm2_params = params or GM1Params(), gm2_params or GM2Params()
     demos = load_demonstrations(hand)
-    key = _cache_key(hand, params.to_dict(), gm2_params.to_dict(), {"gm": 2})
-    path = _cache_dir() / f"gm2-{hand}-{key}.npz"
+    path = _cache_dir() / f"gm2-{hand}-{_key('gm2', hand, params, gm2_params)}.npz"
     if path.is_file():
         return GM2.load(path)
     gm = learn_gm2(demos, hand, params, gm2_params)
@@ -79,22 +90,10 @@ def default_gm2(hand: str = "dlr2", params: GM1Params | None = None, gm2_params=
 def default_gm_key(name: str, hand: str = "dlr2") -> str:
     """The cache key of the shipped GM ``name`` (changes with its demonstrations, parameters
     and hand), without learning it."""
-    from ddg.errors import ConfigError
-    from ddg.gm._gm2_params import GM2Params
-
-    if name == "gm1":
-        return f"gm1-{_cache_key(hand, GM1Params().to_dict())}"
-    if name == "gm2":
-        return f"gm2-{_cache_key(hand, GM1Params().to_dict(), GM2Params().to_dict(), {'gm': 2})}"
-    raise ConfigError(f"unknown generative model {name!r}; known: gm1, gm2")
+    return f"{name}-{_key(name, hand)}"
 
 
 def default_gm(name: str, hand: str = "dlr2"):
     """The shipped generative model called ``name`` ("gm1" or "gm2") for ``hand``."""
-    from ddg.errors import ConfigError
-
-    if name == "gm1":
-        return default_gm1(hand)
-    if name == "gm2":
-        return default_gm2(hand)
-    raise ConfigError(f"unknown generative model {name!r}; known: gm1, gm2")
+    _key(name, hand)  # an unknown name is one ConfigError, before anything is learned
+    return default_gm1(hand) if name == "gm1" else default_gm2(hand)

@@ -185,10 +185,7 @@ class GM1:
                    for i, c in enumerate(model.contacts)]  # fmt: skip
             per_model.append((model.config, qds, model.masses))
             for qd in qds:
-                dens["p"].append(qd.positions.astype(np.float32))
-                dens["w"].append(qd.weights.astype(np.float32))
-                dens["m"].append(np.full(len(qd), m))
-                dens["l"].append(np.full(len(qd), self.hand.links.index(qd.link)))
+                self._add_density(dens, m, qd)
         cands = generate_grasps_batch(self.hand, per_model, list(seeds[:, 1]), p, n_keep=per_type,
                                       grid=grid, hand_pts=self._hand_pts)  # fmt: skip
         for m, cand in enumerate(cands):
@@ -198,6 +195,14 @@ class GM1:
             clear.append(cand.clear)
         grasps, energy, model_idx, clear = map(np.concatenate, (grasps, energy, model_idx, clear))
         return self._proposals(grasps, energy, model_idx, clear, per_type, dens)
+
+    def _add_density(self, rows: dict, m: int, qd) -> None:
+        """Append query density ``qd`` of model ``m`` to the display rows ``p``, ``w``, ``m``,
+        ``l`` (positions, weights, model, link index)."""
+        rows["p"].append(qd.positions.astype(np.float32))
+        rows["w"].append(qd.weights.astype(np.float32))
+        rows["m"].append(np.full(len(qd), m))
+        rows["l"].append(np.full(len(qd), self.hand.links.index(qd.link)))
 
     def _object(self, cloud_points, viewpoint, per_type) -> tuple:
         """(object model, penetration grid) of a checked cloud; bad input is one clear error."""
