@@ -160,6 +160,10 @@ class App:
     def _serve(self, host: str, port: int) -> None:
         import viser
 
+        from ._viser_events import install
+
+        install()  # viser's buffers are woken from callback threads: see _viser_events
+
         if not is_loopback(host):
             log.warning("binding %s: the viewer is reachable from other machines", host)
             print(f"WARNING: ddg-viz binds {host}, not loopback; anyone on the network can open it")

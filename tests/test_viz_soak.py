@@ -14,6 +14,7 @@ import logging
 import os
 import shutil
 import time
+import traceback
 
 import numpy as np
 import pytest
@@ -135,7 +136,7 @@ def test_eight_pages_at_once_for_minutes_keep_their_own_state(tmp_path):
                 try:
                     _script(s, k, stop, log)
                 except BaseException as exc:  # noqa: BLE001 - reported below
-                    failures.append((k, repr(exc)))
+                    failures.append((k, repr(exc), traceback.format_exc()[-2000:]))
 
             threads = [
                 threading.Thread(target=run, args=(s, k), daemon=True)
