@@ -9,6 +9,8 @@ a baseline measured in the same run:
 * one random grasp's arrays (goal ≤ 20 ms) and one scene's bundle — what the viewer draws
   when it opens a scene, ``ddg_viz``'s ``SceneBundle``: scene arrays, clouds, grasp rows —
   (goal ≤ 0.1 s), on the per-scene groups before compaction and on the merged groups after;
+* the same grasp reads through zarr and DuckDB alone (the readers before the direct chunk
+  reads and index point lookups of ``ddg.data._chunks`` / ``_locate``), on the same store;
 * ``compact`` itself: its time and the files under ``arrays/`` before, after, and after the
   prune of the retired groups.
 
@@ -21,6 +23,7 @@ A store that is already compacted is measured as is (the before figures are then
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 import time
@@ -31,6 +34,8 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from ddg.data import Dataset, compact
+from ddg.data import _arrays as arrays_mod
+from ddg.data import _locate as locate_mod
 
 WHERE = "class = 'mug' AND outcome = 'failure' AND split = 'train'"
 
@@ -67,6 +72,23 @@ def bundle(ds: Dataset, scene_id: str):
 
 def files_under(path: Path) -> int:
     return sum(len(f) for _, _, f in os.walk(path))
+
+
+@contextlib.contextmanager
+def zarr_and_duckdb_only():
+    """Reads as before the point-read path: every slice through zarr, every lookup DuckDB."""
+
+    class _NoDirect:
+        @staticmethod
+        def open(path):
+            return None
+
+    saved = arrays_mod.RowReader, locate_mod.MAX_FILES
+    arrays_mod.RowReader, locate_mod.MAX_FILES = _NoDirect, -1
+    try:
+        yield
+    finally:
+        arrays_mod.RowReader, locate_mod.MAX_FILES = saved
 
 
 def arrays_timings(ds: Dataset, seed: int) -> tuple[float, float]:
@@ -159,12 +181,16 @@ def main() -> None:
     report(f"count ({hits:,} hits)", timed(lambda: ds.count(WHERE)), 0.2, base_scan, "full scan")
     page = lambda: ds.grasps(WHERE, limit=100, offset=500, order_by="grasp_id")  # noqa: E731
     report("page of 100 rows", timed(page), 0.2, base_scan, "full scan")
+    with zarr_and_duckdb_only():
+        old = arrays_timings(Dataset.open(args.root), args.seed + 1)
     t_grasp, t_scene = arrays_timings(ds, args.seed + 1)
     if before is None:
         print("(store was compacted before this run: no per-scene baseline)")
         before = (float("nan"), float("nan"))
     report("one random grasp's arrays", t_grasp, 0.02, before[0], "per-scene groups")
     report("one scene's bundle (viewer)", t_scene, 0.1, before[1], "per-scene groups")
+    report("  the same grasps", t_grasp, 0.02, old[0], "zarr + DuckDB reads")
+    report("  the same bundles", t_scene, 0.1, old[1], "zarr + DuckDB reads")
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ import numpy as np
 import zarr
 from zarr.codecs import BloscCodec
 
+from ddg.data._chunks import RowReader
 from ddg.errors import DatasetError
 from ddg.sim import TrialRecording
 
@@ -136,6 +137,7 @@ class ShardArrays:
         self.path = path
         self._group: zarr.Group | None = None
         self._arrays: dict[str, zarr.Array] = {}
+        self._readers: dict[str, RowReader | zarr.Array | None] = {}
 
     def _array(self, name: str) -> zarr.Array | None:
         if name not in self._arrays:
@@ -153,20 +155,28 @@ class ShardArrays:
         return self._arrays[name]
 
     def has(self, name: str) -> bool:
-        return self._array(name) is not None
+        return self._reader(name) is not None
+
+    def _reader(self, name: str) -> RowReader | zarr.Array | None:
+        """The direct reader of array ``name`` (:mod:`ddg.data._chunks`), else its zarr array
+        (another layout), else None (no such array)."""
+        if name not in self._readers:
+            self._readers[name] = RowReader.open(self.path / name) or self._array(name)
+        return self._readers[name]
 
     def rows(self, name: str, start: int, stop: int) -> np.ndarray | None:
         """Rows ``start:stop`` of array ``name``, or None when the shard has no such array."""
-        arr = self._array(name)
+        arr = self._reader(name)
+        if isinstance(arr, RowReader):
+            return arr.rows(start, stop)
         return None if arr is None else np.asarray(arr[start:stop])
 
     def rows_many(self, wanted: list[tuple[str, int, int]]) -> list[np.ndarray | None]:
         """Several ``rows(name, start, stop)``, in order (None for an array the shard lacks).
 
-        One at a time on purpose. Reading them concurrently through zarr's private async API
-        (``_async_array``) saved a few ms per grasp, but the 8-page soak then failed once with
-        an asyncio-internal "deque mutated during iteration", and that was the viewer's only
-        asyncio use; the viewer reads from many threads at once."""
+        One at a time: through :class:`RowReader` a slice is one file read and one decode, so
+        there is little to overlap. (The soak's "deque mutated during iteration", once blamed on
+        a concurrent read here, was viser's: ``ddg_viz._viser_events``.)"""
         return [self.rows(name, lo, hi) for name, lo, hi in wanted]
 
     def recordings(self, spans: list[tuple[int, int, int, int]]) -> list[TrialRecording | None]:

@@ -40,6 +40,7 @@ import pyarrow.parquet as pq
 from ddg.data import _layout as lay
 from ddg.data._compact_arrays import inspect_member, merge_groups, offsets_of
 from ddg.data._index import IndexQuery
+from ddg.data._locate import INDEX_ROW_GROUP
 from ddg.errors import ConfigError, DatasetError
 
 __all__ = ["compact"]
@@ -96,18 +97,19 @@ def _merge(layout: lay.Layout, members: list[str], dead: set[str], remap: dict) 
     )
     grasps = _repoint(grasps, remap, _GRASP_POINTERS)
     scenes = _repoint(scenes, remap, _SCENE_POINTERS)
-    # sorted ids give tight row-group statistics, so an id lookup skips all other row groups
+    # sorted ids give tight row-group statistics, so an id lookup skips all other row groups;
+    # small row groups keep a point lookup's decode small (ddg.data._locate)
     grasps = grasps.sort_by("grasp_id")
     scenes = scenes.sort_by("scene_index")
     tmp = lay.tmp_name(layout.grasps_file(name))
-    pq.write_table(grasps, tmp, row_group_size=65536, compression="zstd")
+    pq.write_table(grasps, tmp, row_group_size=INDEX_ROW_GROUP["grasps"], compression="zstd")
     lay.commit_file(tmp, layout.grasps_file(name))
     # members of merged members are listed too: their files may linger after a crash
     gone = sorted(set(members) | dead)
     lay.atomic_write_bytes(layout.merged_file(name), json.dumps({"members": gone}).encode())
     _before_index_commit(name)
     tmp = lay.tmp_name(layout.scenes_file(name))
-    pq.write_table(scenes, tmp, row_group_size=65536, compression="zstd")
+    pq.write_table(scenes, tmp, row_group_size=INDEX_ROW_GROUP["scenes"], compression="zstd")
     lay.commit_file(tmp, layout.scenes_file(name))
     for s in members:
         for p in (layout.scenes_file(s), layout.grasps_file(s), layout.merged_file(s)):

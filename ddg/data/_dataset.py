@@ -38,7 +38,8 @@ from ddg.data import _layout as lay
 from ddg.data._arrays import ShardArrays, TrialRecording
 from ddg.data._compact import compact as _compact
 from ddg.data._index import IndexQuery
-from ddg.data._schema import GRASP_BITS
+from ddg.data._locate import RowLocator
+from ddg.data._schema import GRASP_BITS, GRASP_COLUMNS, GRASPS_SCHEMA, SCENES_SCHEMA
 from ddg.errors import ConfigError, DatasetError
 from ddg.sensing import Intrinsics, View
 
@@ -79,6 +80,7 @@ class Dataset:
         self._writer = None
         self._writer_kwargs = writer_kwargs or {}
         self._shards: dict[str, ShardArrays] = {}
+        self._locator = RowLocator(lambda kind: self.query.files(kind))
 
     @classmethod
     def open(cls, root: str | os.PathLike, mode: str = "r") -> Dataset:
@@ -191,27 +193,33 @@ class Dataset:
         (:class:`ddg.sensing.View`), ``recording`` (TrialRecording or None), ``row`` (the
         grasp's index row as a dict).
 
-        The scene's row is looked up by ``scene_index`` = ``grasp_id >> GRASP_BITS`` (the sorted
-        index files' statistics prune on it; a join of the two scans cost 60 ms on a 270k-row
-        index), and the recording's ten slices are read concurrently (``rows_many``).
+        Both index rows are point lookups (:mod:`ddg.data._locate`: one small row group each,
+        DuckDB for an uncompacted store); the scene's row is found by ``scene_index`` =
+        ``grasp_id >> GRASP_BITS``. The arrays are read directly (:mod:`ddg.data._chunks`).
         """
         gid = int(grasp_id)
-        t = self.query.select("grasps", raw_where="grasp_id = $1", params=[gid])
-        if t.num_rows == 0:
+        row = self._locator.row("grasps", "grasp_id", gid, GRASP_COLUMNS, GRASPS_SCHEMA)
+        if row is NotImplemented:
+            t = self.query.select("grasps", raw_where="grasp_id = $1", params=[gid])
+            row = t.slice(0, 1).to_pylist()[0] if t.num_rows else None
+        if row is None:
             raise DatasetError(f"no grasp {grasp_id} in {self.root}")
-        row = t.slice(0, 1).to_pylist()[0]
         cols = ["view_ids", "view_T_world_cam", "view_intrinsics", "view_row", "array_shard"]
-        t = self.query.select(
-            "scenes",
-            columns=cols,
-            raw_where="scene_index = $1 AND scene_id = $2",
-            params=[gid >> GRASP_BITS, row["scene_id"]],
+        key = gid >> GRASP_BITS
+        scene = self._locator.row(
+            "scenes", "scene_index", key, cols, SCENES_SCHEMA, also=("scene_id", row["scene_id"])
         )
-        if t.num_rows == 0:  # a scene written with an explicit, unrelated scene_index
+        if scene is NotImplemented:
+            t = self.query.select(
+                "scenes",
+                columns=cols,
+                raw_where="scene_index = $1 AND scene_id = $2",
+                params=[key, row["scene_id"]],
+            )
+            scene = t.slice(0, 1).to_pylist()[0] if t.num_rows else None
+        if scene is None:  # a scene written with an explicit, unrelated scene_index
             srow = self._scene_row(row["scene_id"])
             scene = {k: srow[k] for k in cols}
-        else:
-            scene = t.slice(0, 1).to_pylist()[0]
         shard = self._arrays(row["array_shard"])
         r = int(row["array_row"])
         out = {"row": row, "depth": None, "view": None}

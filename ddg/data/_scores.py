@@ -17,6 +17,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from ddg.data import _layout as lay
+from ddg.data._locate import INDEX_ROW_GROUP
 from ddg.data._schema import EM_SCORE_COLUMNS
 from ddg.errors import ConfigError, DatasetError
 
@@ -66,6 +67,6 @@ def write_scores(root: str | os.PathLike, column: str, grasp_ids, scores) -> int
         col = pa.array(old, type=pa.float32(), from_pandas=True)  # NaN → null
         t = t.set_column(t.schema.get_field_index(column), column, col)
         tmp = lay.tmp_name(path)
-        pq.write_table(t, tmp, row_group_size=65536, compression="zstd")
+        pq.write_table(t, tmp, row_group_size=INDEX_ROW_GROUP["grasps"], compression="zstd")
         lay.commit_file(tmp, path)
     return found
