@@ -27,12 +27,13 @@ from ddg_viz._scorers import GM_LIKELIHOOD
 
 log = logging.getLogger("ddg_viz")
 
-WORKSPACES = ("Browse", "Scene", "Compare", "Replay", "Tune", "Record")
+WORKSPACES = ("Browse", "Scene", "Compare", "Why", "Replay", "Tune", "Record")
 PANEL_TAB = {
     "browse": "Browse",
     "scene": "Scene",
     "gm": "Scene",
     "compare": "Compare",
+    "why": "Why",
     "replay": "Replay",
     "tune": "Tune",
     "record": "Record",
@@ -42,7 +43,8 @@ MAX_NOTICES = 3
 """Notifications kept on screen; an older one closes when a newer one opens."""
 WELCOME = (
     "**ddg-viz** · *Browse* the store's grasps · a *Scene*'s cloud and GM candidates · "
-    "*Compare* GM vs EM ranking · *Replay* a trial · *Tune* a grasp · *Record* a .rrd.  \n"
+    "*Compare* GM vs EM ranking · *Why* an EM scores a grasp so · *Replay* a trial · "
+    "*Tune* a grasp · *Record* a .rrd.  \n"
     "Select a grasp by clicking its hand in 3D or a row in *Browse*; its trial replays in 3D."
 )
 

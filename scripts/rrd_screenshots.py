@@ -2,8 +2,10 @@
 ``rerun_recording.png``, a whole-scene recording of can_017-0 ranked by the shipped evaluator,
 with GM1's ranking beside it and a GA1 run, in the shipped layout; ``rerun_all_views.png``, the
 best three grasps with every view of the layout in one grid, as
-``tests/test_record_browser.py`` checks them. Headless Debian chromium through playwright;
-rerun renders in software here, so each page is given time to load.
+``tests/test_record_browser.py`` checks them; ``rerun_why.png``, ``ddg record --why``: the
+EM's gradient arrows at the wrist, per-joint bars and occlusion map of its top grasp. Headless
+Debian chromium through playwright; rerun renders in software here, so each page is given time
+to load.
 
     MUJOCO_GL=egl RERUN_TELEMETRY_ENABLED=false .venv/bin/python scripts/rrd_screenshots.py [OUT]
 """
@@ -75,6 +77,14 @@ def main(out: Path) -> None:
         grid = Path(tmp) / "grid.rrd"
         record_scene(grid, ds, "can_017-0", grasps="top:3", layout=lay)
         shoot(grid, out / "rerun_all_views.png")
+        shoot_why(ds, Path(tmp) / "why.rrd", out / "rerun_why.png")
+
+
+def shoot_why(ds, rrd: Path, png: Path) -> None:
+    lay = grid_layout(drop_empty_views(load_layout(), tuning=False, trials=False, why=True))
+    record_scene(rrd, ds, "can_017-0", grasps="top:3", layout=lay, trials=False,
+                 em=shipped_checkpoint(), why=True)  # fmt: skip
+    shoot(rrd, png)
 
 
 if __name__ == "__main__":

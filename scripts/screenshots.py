@@ -1,12 +1,12 @@
 """Screenshots of each viewer workspace on the bundled demo data, at 1440×900 and 1024×700, into
 docs/screenshots/ (headless Debian chromium through playwright; never `playwright install`).
 
-    MUJOCO_GL=egl .venv/bin/python scripts/screenshots.py [OUT_DIR]
+    MUJOCO_GL=egl .venv/bin/python scripts/screenshots.py [OUT_DIR] [--only=Why ...]
 
 Each workspace is put in a state a user would look at: Browse filtered to failures, a Scene
 with a candidate selected (and one after a live GM2 proposal), Compare side by side with the
 filtered-set curves, Replay paused at the failure's moment, Tune after a GA1 run, Record after
-a recording.
+a recording, and Why after an explanation of the EM's top candidate.
 """
 
 from __future__ import annotations
@@ -80,16 +80,21 @@ def prepare(s, tab: str) -> None:
         gm.gui_gm.value = "GM2"
         gm.propose()
         s.select_candidate(int(s.top(1)[0]))
+    elif tab == "Why":  # the EM's gradient and occlusion map of its top candidate
+        s.select_candidate(int(s.top(1)[0]))
+        s.panels["why"].explain()
 
 
-def main(out: Path) -> None:
+def main(out: Path, only: set[str] | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix="ddg-shots-"))
     app = App(DEMO_DATA, EM_CHECKPOINTS, "browse", port=free_port(), record_dir=tmp)
     try:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
-            for tab in ("Browse", "Scene", "GM2", "Compare", "Replay", "Tune", "Record"):
+            for tab in ("Browse", "Scene", "GM2", "Why", "Compare", "Replay", "Tune", "Record"):
+                if only and tab not in only:
+                    continue
                 for w, h in SIZES[:1] if tab == "GM2" else SIZES:
                     page = browser.new_page(viewport={"width": w, "height": h})
                     page.set_default_timeout(180_000)
@@ -117,4 +122,7 @@ def main(out: Path) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path("docs/screenshots"))
+    args = sys.argv[1:]
+    names = {a.removeprefix("--only=") for a in args if a.startswith("--only=")}
+    dirs = [a for a in args if not a.startswith("--only=")]
+    main(Path(dirs[0]) if dirs else Path("docs/screenshots"), names or None)

@@ -51,3 +51,17 @@ def bundled_app(em_dir):
     a = App(DEMO_DATA, em_dir, "browse", port=free_port())
     yield a
     a.stop()
+
+
+@pytest.fixture(scope="module")
+def shipped_app():
+    """The app on the bundled demo store with the shipped EMs (EM-G, EM1 lite, their mean)."""
+    from test_viz_session import demo_data_or_skip, free_port
+
+    from ddg_viz import App
+    from ddg_viz._defaults import DEMO_DATA
+
+    demo_data_or_skip()
+    a = App(DEMO_DATA, "ddg/em/checkpoints", "browse", port=free_port())
+    yield a
+    a.stop()

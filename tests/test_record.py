@@ -181,10 +181,11 @@ def test_blueprint_is_stored_in_the_file_and_made_active(recorded):
     views = [c for c in chunks if any("ViewBlueprint:class_identifier" in n
                                       for n in c.to_record_batch().schema.names)]  # fmt: skip
     # a recording without a tuning run leaves out the two tuning views, which would be empty,
-    # and one ranked by GM1 the GM1 view meant to stand beside an EM's ranking
+    # one without --why the two saliency views, and one ranked by GM1 the GM1 view meant to
+    # stand beside an EM's ranking
     tuning = views_showing(layout, "tune", "world/tune")
     assert sorted(tuning) == ["tune", "tune_score"]
-    assert len(views) == len(layout["view"]) - 3 and summary.blueprint == "rerun_scene"
+    assert len(views) == len(layout["view"]) - 5 and summary.blueprint == "rerun_scene"
     if _RERUN is not None:
         printed = _rerun("rrd", "print", str(out)).stdout
         assert "BlueprintActivationCommand" in printed and "make_active: true" in printed
@@ -309,7 +310,8 @@ def test_em_checkpoint_ranks_by_descending_success_probability(tmp_path):
     assert s.ranker == "EM em1" and s.n_candidates == 8
     gm = _bar_scores(tmp_path / "em.rrd", "/ranking/gm")  # GM1's ranking beside the EM's
     assert len(gm) == 8 and np.all(np.diff(gm) <= 0)
-    assert _n_views(tmp_path / "em.rrd") == len(load_layout()["view"]) - 4  # no tuning, no trial
+    # no tuning, no trial, no saliency
+    assert _n_views(tmp_path / "em.rrd") == len(load_layout()["view"]) - 6
     scores = _bar_scores(tmp_path / "em.rrd", "/ranking/em")
     assert len(scores) == 8 and np.all(np.diff(scores) <= 0)
 
@@ -369,11 +371,35 @@ def test_a_failure_half_way_leaves_the_earlier_file_as_it_was(store, tmp_path, m
 
 def test_without_views_drops_emptied_groups_and_their_shares():
     layout = load_layout()
-    out = without_views(layout, ["ranking", "ranking_gm", "tune_score"])
+    out = without_views(layout, ["ranking", "ranking_gm", "tune_score", "why_joints"])
     assert "plots" not in out["group"] and "rankings" not in out["group"]
     assert "ranking" not in out["view"]
     side = out["group"]["side"]
-    assert side["items"] == ["depth", "events"] and side["shares"] == [2, 1]
+    assert side["items"] == ["images", "events"] and side["shares"] == [2, 1]
     assert "plots" in layout["group"]  # the loaded layout is left as it was
     with pytest.raises(ConfigError, match="no view is left"):
         without_views(layout, list(layout["view"]))
+
+
+def test_record_why_logs_the_saliency_of_the_top_candidate(tmp_path):
+    """--why (issue #17): gradient arrows at the wrist, per-joint bars and the occlusion map of
+    the EM's top candidate, and the blueprint shows their views."""
+    from ddg.data import Dataset
+    from ddg.em import shipped_checkpoint
+    from ddg_viz._defaults import DEMO_DATA
+
+    if not (DEMO_DATA / "meta" / "info.json").is_file():
+        pytest.skip(f"no bundled demo store at {DEMO_DATA}")
+    out = tmp_path / "why.rrd"
+    with Dataset.open(DEMO_DATA) as ds:
+        record_scene(out, ds, "can_017-0", grasps="top:3", trials=False,
+                     em=shipped_checkpoint(), why=True)  # fmt: skip
+    paths, _ = _rows(out)
+    assert {"/world/why/arrows", "/why/joints", "/why/occlusion", "/world/why/cloud"} <= paths
+    joints = _bar_scores(out, "/why/joints")
+    assert joints.shape == (20,) and np.abs(joints).max() > 0
+    n_plain = _n_views(out)
+    with Dataset.open(DEMO_DATA) as ds:
+        record_scene(tmp_path / "plain.rrd", ds, "can_017-0", grasps="top:3", trials=False,
+                     em=shipped_checkpoint())  # fmt: skip
+    assert n_plain == _n_views(tmp_path / "plain.rrd") + 2

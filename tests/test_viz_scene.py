@@ -5,26 +5,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_viz_session import demo_data_or_skip, free_port
 
 from ddg.errors import DdgError
-from ddg_viz import App
-from ddg_viz._defaults import DEMO_DATA
 from ddg_viz._inputs import checked_number
 from ddg_viz.panels.scene import view_label
 
 
-@pytest.fixture(scope="module")
-def app():
-    demo_data_or_skip()
-    a = App(DEMO_DATA, "ddg/em/checkpoints", "browse", port=free_port())
-    yield a
-    a.stop()
-
-
 @pytest.fixture
-def s(app):
-    s = app.session_for_test()
+def s(shipped_app):
+    s = shipped_app.session_for_test()
     s.open_scene(s.panels["browse"].scene_ids[0])
     return s
 

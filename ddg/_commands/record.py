@@ -37,6 +37,9 @@ class Record:
     """GA/SA methods to tune the EM's top candidate with, e.g. --tune GA1 SA1 (on iteration)."""
     tune_em: Path | None = None
     """EM checkpoint the tuners climb (default: --em, else the shipped evaluator)."""
+    why: bool = False
+    """Also log why the EM scores its top candidate so: gradient arrows at the wrist
+    (world/why/arrows), per-joint bars (why/joints), the occlusion map (why/occlusion)."""
     json: bool = False
     """Print JSON instead of a summary line."""
 
@@ -49,7 +52,7 @@ class Record:
             s = record_scene(
                 self.out, ds, self.scene, grasps=self.grasps, view_id=self.view, em=self.em,
                 layout=self.layout, trials=self.trials, full=None if self.full < 0 else self.full,
-                densities=self.densities, tune=self.tune, tune_em=self.tune_em,
+                densities=self.densities, tune=self.tune, tune_em=self.tune_em, why=self.why,
             )  # fmt: skip
         if self.json:
             emit_json({k: str(v) if isinstance(v, Path) else v

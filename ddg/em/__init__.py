@@ -40,6 +40,13 @@ from ddg.em._models import EM1, EM2, EM3, EvaluativeModel, build_model
 from ddg.em._pretrain import TRUNK_ARCHS, PretextNet, pretrain_trunk, shipped_trunk
 from ddg.em._pretrain_data import PretrainSetConfig, render_pretrain_set
 from ddg.em._ranker import EMRanker, ViewFeatures
+from ddg.em._saliency import (
+    GraspSaliency,
+    OcclusionMap,
+    grasp_saliency,
+    move_grasp,
+    occlusion_map,
+)
 from ddg.em._sampling import BALANCE_MODES, SamplingPolicy
 from ddg.em._shipped import CHECKPOINT_SUFFIXES, SHIPPED_DIR, find_checkpoints, shipped_checkpoint
 from ddg.em._sources import OUTCOMES, ArraySource, SampleTags, as_source
@@ -66,6 +73,8 @@ __all__ = [
     "EMGSamples",
     "EMGView",
     "EpochPlan",
+    "GraspSaliency",
+    "OcclusionMap",
     "GRASP_DIM",
     "N_TYPES",
     "N_WAYPOINTS",
@@ -97,7 +106,10 @@ __all__ = [
     "shipped_trunk",
     "train_emg",
     "fit_input_norm",
+    "grasp_saliency",
     "grasp_vector",
+    "move_grasp",
+    "occlusion_map",
     "image_tensor",
     "load_checkpoint",
     "save_checkpoint",

@@ -208,11 +208,15 @@ def without_views(layout: dict, names) -> dict:
     return out
 
 
-def drop_empty_views(layout: dict, *, tuning: bool, trials: bool, gm_beside: bool = False) -> dict:
+def drop_empty_views(layout: dict, *, tuning: bool, trials: bool, gm_beside: bool = False,
+                     why: bool = False) -> dict:  # fmt: skip
     """The layout without the views that would open empty or repeat another: the tuning views
-    when the recording holds no tuning run, the trial views when it holds no trial, and GM1's
-    ranking view (origin ``ranking/gm``) unless an EM ranking is shown beside it."""
+    when the recording holds no tuning run, the trial views when it holds no trial, the
+    saliency views (origin ``why``) without a saliency, and GM1's ranking view (origin
+    ``ranking/gm``) unless an EM ranking is shown beside it."""
     gone = [] if tuning else views_showing(layout, "tune", "world/tune")
+    if not why:
+        gone += [n for n, v in layout["view"].items() if v.get("origin", "").startswith("why")]
     if not trials:
         gone += views_showing(layout, "{trial}", "world/trials")
     if not gm_beside:

@@ -117,3 +117,48 @@ def log_top_tunings(
         log_tuning(rec, hand, res, view.T_world_cam)
         results.append(res)
     return results
+
+
+WHY_ARROW_M = 0.08
+"""Length of the saliency arrows at the wrist, m (their direction is the gradient's)."""
+
+
+def log_why(rec: rr.RecordingStream, hand, arrays: dict, k: int, traj_world: np.ndarray,
+            grasp_type: int, checkpoint: str | os.PathLike) -> dict:  # fmt: skip
+    """The EM's saliency of one grasp on view row ``k`` of ``arrays`` (``ddg.em.grasp_saliency``
+    and ``occlusion_map``): arrows at the wrist (``world/why/arrows``: green the translation that
+    raises the score, orange the rotation axis), per-joint ∂p/∂q·0.1 rad (``why/joints``, a bar
+    chart), the occlusion map as an image (``why/occlusion``) and, for EM-G, the view's cloud
+    coloured by it (``world/why/cloud``). Returns the saliency and the map."""
+    from ddg.data import to_frame
+    from ddg.em import grasp_saliency, occlusion_map
+    from ddg.record._style import diverging_rgb
+
+    ranker = load_ranker(checkpoint, hand.name, flag="--why-em")
+    view = arrays["views"][k]
+    T = np.asarray(view.T_world_cam, np.float64)
+    w_cam = to_frame(np.asarray(traj_world, np.float64)[None], np.linalg.inv(T)[None])[0]
+    view_in = ranker_input(ranker, arrays, k)
+    if ranker.view_input == "image":
+        sal = grasp_saliency(ranker.objective(ranker.image_features(view_in)), w_cam, grasp_type,
+                             ranker.config.n_types)  # fmt: skip
+    else:
+        sal = grasp_saliency(ranker.objective(view_in), w_cam, grasp_type, ranker.config.n_types)
+    occ = occlusion_map(ranker, view_in, w_cam, grasp_type)
+    world = sal.in_world(T)
+    vecs = [g / max(float(np.linalg.norm(g)), 1e-12) * WHY_ARROW_M
+            for g in (world.d_translation, world.d_rotation)]  # fmt: skip
+    rec.log("world/why/arrows", rr.Arrows3D(
+        origins=[world.centre, world.centre], vectors=vecs,
+        colors=[(40, 170, 60), (240, 140, 20)],
+        labels=[f"move: Δp {np.linalg.norm(sal.d_translation) * 0.01:+.4f} per cm",
+                f"turn: Δp {np.linalg.norm(sal.d_rotation) * 0.1:+.4f} per 0.1 rad"],
+    ), static=True)  # fmt: skip
+    rec.log("why/joints", rr.BarChart(sal.d_joints * 0.1), static=True)
+    scale = float(np.nanmax(np.abs(occ.drop))) if np.isfinite(occ.drop).any() else 1.0
+    rec.log("why/occlusion", rr.Image(diverging_rgb(occ.drop, scale)), static=True)
+    vals = occ.point_values()
+    if vals is not None:
+        rec.log("world/why/cloud", rr.Points3D(view_in.cloud_world,
+                colors=diverging_rgb(vals, scale), radii=0.002), static=True)  # fmt: skip
+    return {"saliency": sal, "occlusion": occ}

@@ -22,6 +22,7 @@ from ddg.record._extras import (
     load_ranker,
     log_gm1_densities,
     log_top_tunings,
+    log_why,
     ranker_input,
 )
 from ddg.record._files import writing_rrd
@@ -148,6 +149,7 @@ def record_scene(
     densities: bool = False,
     tune: Sequence[str] = (),
     tune_em: str | os.PathLike | None = None,
+    why: bool = False,
     recording_id: str | None = None,
 ) -> RecordSummary:
     """Write ``out`` (.rrd): scene, ranked candidates, ranking, trials, and the blueprint.
@@ -167,6 +169,9 @@ def record_scene(
         tune: GA/SA methods ("GA1", "SA1", ...) to tune the EM's top candidate with on the
             seed view, each logged on ``iteration``; ``tune_em`` is the EM they climb
             (default ``em``, else the shipped evaluator).
+        why: also log the EM's saliency of its top candidate on that grasp's paired view
+            (:func:`log_why`: gradient arrows at the wrist, per-joint bars, occlusion map);
+            the EM is ``em``, else the shipped evaluator.
     """
     from ddg.hands import load_hand
 
@@ -213,7 +218,8 @@ def record_scene(
         ranker="em" if em is not None else "gm",
     )
     has_trials = trials and any(rows[k]["rec_frames"] for k in order)
-    shown = drop_empty_views(lay, tuning=bool(tune), trials=has_trials, gm_beside=em is not None)
+    shown = drop_empty_views(lay, tuning=bool(tune), trials=has_trials, gm_beside=em is not None,
+                             why=why)  # fmt: skip
     blueprint = build_blueprint(shown, ctx)
 
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -252,6 +258,15 @@ def record_scene(
             types = np.array([r["grasp_type"] for r in kept], np.int64)
             ckpt = tune_em or em or shipped_checkpoint()
             tunings = log_top_tunings(rec, hand, arrays, k_seed, sel_w, types, tune, ckpt)
+        if why and kept:
+            from ddg.em import shipped_checkpoint
+
+            top = kept[0]
+            k_why = vids.index(top["view_id"]) if top["view_id"] in vids else k_seed
+            if k_why is None:
+                raise DatasetError(f"scene {scene_id!r} has no kept view to explain a grasp on")
+            log_why(rec, hand, arrays, k_why, np.asarray(arrays["traj_world"])[local[order[0]]],
+                    int(top["grasp_type"]), em or shipped_checkpoint())  # fmt: skip
         n_trials = 0
         recordings = ds.scene_recordings(scene_id) if trials else {}
         for r, row in enumerate(kept):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["OUTCOME_COLORS", "rank_name", "score_colors", "view_name"]
+__all__ = ["OUTCOME_COLORS", "diverging_rgb", "rank_name", "score_colors", "view_name"]
 
 #: RGBA per trial outcome (unknown → grey).
 OUTCOME_COLORS = {
@@ -44,3 +44,14 @@ def score_colors(scores: np.ndarray, alpha: int = 255) -> np.ndarray:
     f = (x - i)[:, None]
     out[ok, :3] = np.round(_RAMP[i] * (1 - f) + _RAMP[i + 1] * f).astype(np.uint8)
     return out
+
+
+def diverging_rgb(v: np.ndarray, scale: float) -> np.ndarray:
+    """Blue (< 0) – light grey (0) – red (> 0) uint8 colours of ``v / scale``; NaN is dark grey
+    (saliency: red raises the EM's score, blue lowers it)."""
+    v = np.asarray(v, np.float64)
+    x = np.clip(np.nan_to_num(v) / max(scale, 1e-9), -1, 1)[..., None]
+    grey, red, blue = np.array([225, 225, 225]), np.array([215, 40, 30]), np.array([30, 80, 215])
+    out = np.where(x >= 0, grey + x * (red - grey), grey - x * (blue - grey))
+    out[~np.isfinite(v)] = (90, 90, 90)
+    return out.astype(np.uint8)

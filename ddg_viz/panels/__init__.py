@@ -10,12 +10,14 @@ from ddg_viz.panels.record import RecordPanel
 from ddg_viz.panels.replay import ReplayPanel
 from ddg_viz.panels.scene import ScenePanel
 from ddg_viz.panels.tune import TunePanel
+from ddg_viz.panels.why import WhyPanel
 
 PANEL_CLASSES = (
     BrowsePanel,
     ScenePanel,
     GMPanel,
     ComparePanel,
+    WhyPanel,
     ReplayPanel,
     TunePanel,
     RecordPanel,
@@ -31,6 +33,7 @@ __all__ = [
     "ReplayPanel",
     "ScenePanel",
     "TunePanel",
+    "WhyPanel",
     "build_panels",
 ]
 
