@@ -12,6 +12,7 @@ from typing import Annotated, Union
 import tyro
 
 from ddg._commands.demo import Demo
+from ddg._commands.demos import DemoRecord, LearnGm
 from ddg._commands.eval_em import EvalEm
 from ddg._commands.eval_gea import EvalGea
 from ddg._commands.eval_gm import EvalGm
@@ -30,10 +31,12 @@ __all__ = ["main"]
 
 Command = Union[  # noqa: UP007 (tyro reads the Annotated members of a typing.Union)
     Annotated[Demo, tyro.conf.subcommand("demo")],
+    Annotated[DemoRecord, tyro.conf.subcommand("demo-record")],
     Annotated[EvalEm, tyro.conf.subcommand("eval-em")],
     Annotated[EvalGea, tyro.conf.subcommand("eval-gea")],
     Annotated[EvalGm, tyro.conf.subcommand("eval-gm")],
     Annotated[Generate, tyro.conf.subcommand("generate")],
+    Annotated[LearnGm, tyro.conf.subcommand("learn-gm")],
     Annotated[Objects, tyro.conf.subcommand("objects")],
     Annotated[PretrainTrunk, tyro.conf.subcommand("pretrain-trunk")],
     Annotated[Propose, tyro.conf.subcommand("propose")],

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Literal
 
 import tyro
 
@@ -22,9 +21,10 @@ class Propose:
     target: tyro.conf.OmitArgPrefixes[SceneTarget] = dataclasses.field(default_factory=SceneTarget)
     view: int = 0
     """Which of the scene's 20 views to propose from (0: the generating view I0)."""
-    gm: Literal["gm1", "gm2"] = "gm1"
-    """Generative model: gm1, or gm2 (view-based, clustered contact models; learned from the
-    shipped demonstrations on first use, about half a minute, then cached)."""
+    gm: str = "gm1"
+    """Generative model: gm1, gm2 (view-based, clustered contact models; learned from the
+    shipped demonstrations on first use, about half a minute, then cached), or the path of a
+    model file `ddg learn-gm` wrote."""
     per_type: int | None = None
     """Grasps kept per grasp type (default: the paper's data sets, GM1 10, GM2 50)."""
     top: int | None = None
@@ -38,14 +38,23 @@ class Propose:
 
     def run(self) -> int:
         from ddg.capture import capture_scene
+        from ddg.errors import ConfigError
         from ddg.gm import GRASP_TYPES
+        from ddg.gm._learn import GM_KINDS, load_gm
         from ddg.gm._pretrained import default_gm
 
         check_suffix(self.out, (".npz",), "a NumPy .npz archive")
         scene, obj = self.target.resolve()
         view = capture_scene(scene, obj).view(self.view)
-        gm = default_gm(self.gm, self.hand)
-        per_type = (10 if self.gm == "gm1" else 50) if self.per_type is None else self.per_type
+        if self.gm in GM_KINDS:
+            gm = default_gm(self.gm, self.hand)
+        else:
+            gm = load_gm(self.gm)
+            if gm.hand.name != self.hand:
+                raise ConfigError(f"--gm {self.gm} was learned for hand {gm.hand.name!r}, not "
+                                  f"--hand {self.hand!r}")  # fmt: skip
+        is_gm2 = type(gm).__name__ == "GM2"
+        per_type = (50 if is_gm2 else 10) if self.per_type is None else self.per_type
         props = gm.propose(view.cloud.points, view.view.position, self.seed, per_type=per_type)
         if self.top is not None:
             props = props.top(self.top)

@@ -1,0 +1,80 @@
+"""A demonstration of one's own: waypoints on a scene, kept only after its trial succeeds.
+
+The shipped demonstrations are scripted (``_recipes``); this is the path for a person who
+brings a new object, grasp type or hand. The trial is the paper's (approach, close, lift, hold);
+a grasp that does not succeed is refused, so a grasp model is never learned from a failed
+demonstration. The object's cloud is captured from :data:`~ddg.gm.demos._build.N_VIEWS` views
+as the shipped demonstrations' are. The pre-grasp configuration ``h^t_c`` (eq. 5–6) is the first
+waypoint's joints unless given.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ddg.errors import ConfigError, DdgError, known
+from ddg.gm._demonstration import GRASP_TYPES, Demonstration
+from ddg.gm.demos._build import _cloud
+
+__all__ = ["record_demonstration"]
+
+
+def record_demonstration(
+    scene,
+    obj,
+    waypoints: np.ndarray,
+    grasp_type_name: str,
+    hand: str = "dlr2",
+    *,
+    pregrasp: np.ndarray | None = None,
+    name: str | None = None,
+    notes: str = "",
+):
+    """Run the trial of ``waypoints`` (W, 7 + D) world frame (the last row is the grasp) on
+    ``scene`` (an :class:`ddg.objects.ObjectModel` ``obj``) with ``hand`` (a name or a spec
+    path); returns ``(Demonstration, TrialResult)``. A failed trial is a DdgError naming its
+    outcome and cause, and nothing is returned."""
+    from ddg.hands import load_hand
+    from ddg.sim import ObjectRecipe, simulate
+
+    if grasp_type_name not in GRASP_TYPES:
+        raise ConfigError(f"unknown grasp type {grasp_type_name!r}; known: {known(GRASP_TYPES)}")
+    h = load_hand(hand)
+    w = np.asarray(waypoints, np.float64)
+    if w.ndim == 3 and len(w) == 1:
+        w = w[0]
+    if w.ndim != 2 or w.shape[1] != 7 + h.n_joints:
+        raise ConfigError(
+            f"waypoints have shape {w.shape}; expected (W, {7 + h.n_joints}) for hand {h.name!r}"
+        )
+    pre = w[0, 7:].copy() if pregrasp is None else np.asarray(pregrasp, np.float64)
+    if pre.shape != (h.n_joints,):
+        raise ConfigError(f"pregrasp has shape {pre.shape}; expected ({h.n_joints},)")
+    target = ObjectRecipe.from_parts(
+        obj.convex_parts(), fixture_parts=list(obj.fixture_parts), position=scene.position,
+        quat_wxyz=scene.quat_wxyz, mass=scene.mass, friction=scene.friction, scale=scene.scale,
+        hand=hand,
+    )  # fmt: skip
+    result = simulate(target, w, grasp_type=GRASP_TYPES.index(grasp_type_name))
+    if not result.success:
+        raise DdgError(
+            f"the demonstration's trial on {scene.scene_id} ended in {result.outcome} (cause "
+            f"{result.cause}); only a successful demonstration is saved"
+        )
+    cloud, viewpoints, index = _cloud(scene, obj)
+    drift = ", ".join("nan" if np.isnan(v) else f"{v:.3f}" for v in result.lift_drift)
+    demo = Demonstration(
+        name=name or f"{grasp_type_name}:{obj.object_id}",
+        grasp_type=GRASP_TYPES.index(grasp_type_name),
+        hand=h.name,
+        object_id=obj.object_id,
+        scene=scene.to_dict(),
+        waypoints=w,
+        pregrasp_config=pre,
+        cloud=cloud,
+        viewpoints=viewpoints,
+        view_index=index,
+        notes=(notes + ". " if notes else "")
+        + f"trial outcome: {result.outcome} (cause {result.cause}; drift {drift})",
+    )
+    return demo, result

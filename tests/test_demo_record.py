@@ -1,0 +1,120 @@
+"""Teaching the system a grasp of one's own from the command line (issue #17): `ddg demo-record`
+keeps a demonstration only after its trial succeeds, `ddg learn-gm` learns GM1 or GM2 from a
+folder of demonstrations, and `ddg propose --gm FILE` proposes with it on an unseen object."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from ddg.cli import main
+from ddg.gm import GRASP_TYPES
+from ddg.gm._demonstration import Demonstration
+from ddg.gm._learn import learn_gm, load_demo_dir, load_gm
+from ddg.gm.demos import demonstration_path
+from ddg.sim import OUTCOMES, simulate
+
+
+def _waypoints_file(tmp_path, grasp_type: str):
+    demo = Demonstration.load(demonstration_path(grasp_type))
+    path = tmp_path / f"{grasp_type}_waypoints.npz"
+    np.savez(path, waypoints=demo.waypoints[None])
+    return demo, path
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """A demonstration recorded through the CLI: the shipped power grasp's waypoints on the
+    library scene of its can (the library's friction and mass, not the demonstration's)."""
+    tmp = tmp_path_factory.mktemp("demo")
+    demo, wp = _waypoints_file(tmp, "power")
+    out = tmp / "demos" / "my_power.npz"
+    argv = ["demo-record", "--scene", "can_000-0", "--waypoints", str(wp), "--grasp-type",
+            "power", "--out", str(out), "--name", "my power"]  # fmt: skip
+    assert main(argv) == 0
+    return out, demo
+
+
+def test_a_successful_trial_is_saved_as_a_demonstration(recorded):
+    out, shipped = recorded
+    d = Demonstration.load(out)
+    assert d.name == "my power" and d.hand == "dlr2" and d.grasp_type_name == "power"
+    assert d.object_id == "can_000" and d.scene["scene_id"] == "can_000-0"
+    assert np.array_equal(d.waypoints, shipped.waypoints)
+    assert np.array_equal(d.pregrasp_config, shipped.waypoints[0, 7:])
+    assert len(d.cloud) > 500 and len(d.viewpoints) >= 3
+    assert "trial outcome: success" in d.notes
+
+
+def test_a_failed_trial_is_refused_and_nothing_is_written(tmp_path, capsys):
+    _, wp = _waypoints_file(tmp_path, "pinch")  # on the library teacup it makes no contact
+    out = tmp_path / "pinch.npz"
+    argv = ["demo-record", "--scene", "teacup_001-0", "--waypoints", str(wp), "--grasp-type",
+            "pinch", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "ended in failure (cause no_contact)" in err and "only a successful" in err
+    assert not out.exists()
+
+
+def test_bad_input_is_one_clear_error(tmp_path, capsys):
+    _, wp = _waypoints_file(tmp_path, "power")
+    base = ["demo-record", "--scene", "can_000-0", "--waypoints", str(wp), "--out",
+            str(tmp_path / "x.npz")]  # fmt: skip
+    assert main([*base, "--grasp-type", "grip"]) == 2
+    assert "unknown grasp type 'grip'" in capsys.readouterr().err
+    assert main(["learn-gm", "--demos", str(tmp_path / "none"), "--out", "gm.npz"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert main(["learn-gm", "--demos", str(tmp_path / "empty"), "--out", "g.npz"]) == 2
+    assert "holds no demonstration files" in capsys.readouterr().err
+    assert main(["learn-gm", "--demos", str(tmp_path), "--out", "g.npz"]) == 2  # not a demo
+    assert "power_waypoints.npz: missing arrays" in capsys.readouterr().err
+    assert not (tmp_path / "x.npz").exists()
+
+
+@pytest.fixture(scope="module")
+def folder(recorded, tmp_path_factory):
+    """The recorded demonstration beside two shipped ones (handle, tripod)."""
+    out, _ = recorded
+    d = tmp_path_factory.mktemp("folder")
+    shutil.copy(out, d / out.name)
+    for t in ("handle", "tripod"):
+        shutil.copy(demonstration_path(t), d / f"{t}.npz")
+    return d
+
+
+def test_learn_gm_then_propose_with_it_on_an_unseen_object(folder, tmp_path, capsys):
+    gm_path = tmp_path / "my_gm1.npz"
+    assert main(["learn-gm", "--demos", str(folder), "--out", str(gm_path), "--json"]) == 0
+    facts = json.loads(capsys.readouterr().out)
+    assert facts["gm"] == "gm1" and len(facts["demonstrations"]) == 3
+    gm = load_gm(gm_path)
+    assert type(gm).__name__ == "GM1" and len(gm.models) == 3
+    props = tmp_path / "props.npz"
+    argv = ["propose", "--scene", "mug_021-0", "--gm", str(gm_path), "--out", str(props),
+            "--json"]  # fmt: skip
+    assert main(argv) == 0
+    rows = json.loads(capsys.readouterr().out)["proposals"]
+    assert rows and {r["grasp_type"] for r in rows} <= {"power", "handle", "tripod"}
+    from ddg.gm import Proposals
+    from ddg.scene import scene_from_id
+
+    p = Proposals.load(props)
+    top = int(p.best(1)[0])
+    result = simulate(scene_from_id("mug_021-0"), p.waypoints[top])
+    assert result.outcome in OUTCOMES
+    print(f"top grasp of the learned GM1 on mug_021-0: {result.outcome} ({result.cause})")
+
+
+def test_learn_gm2_and_a_hand_mismatch(folder, tmp_path, capsys):
+    gm2 = learn_gm(load_demo_dir(folder), "gm2")
+    gm2.save(tmp_path / "gm2.npz")
+    assert type(load_gm(tmp_path / "gm2.npz")).__name__ == "GM2"
+    assert main(["learn-gm", "--demos", str(folder), "--hand", "shadow", "--out",
+                 str(tmp_path / "s.npz")]) == 2  # fmt: skip
+    assert "not for hand 'shadow'" in capsys.readouterr().err
+    assert GRASP_TYPES.index("power") in set(int(m.grasp_type) for m in gm2.models)
