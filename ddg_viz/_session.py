@@ -27,7 +27,7 @@ from ddg_viz._scorers import GM_LIKELIHOOD
 
 log = logging.getLogger("ddg_viz")
 
-WORKSPACES = ("Browse", "Scene", "Compare", "Why", "Replay", "Tune", "Record")
+WORKSPACES = ("Browse", "Scene", "Compare", "Why", "Replay", "Tune", "Teach", "Record")
 PANEL_TAB = {
     "browse": "Browse",
     "scene": "Scene",
@@ -36,6 +36,7 @@ PANEL_TAB = {
     "why": "Why",
     "replay": "Replay",
     "tune": "Tune",
+    "teach": "Teach",
     "record": "Record",
 }
 """The workspace tab each panel (``Layout.open`` names) draws into."""
@@ -44,7 +45,7 @@ MAX_NOTICES = 3
 WELCOME = (
     "**ddg-viz** · *Browse* the store's grasps · a *Scene*'s cloud and GM candidates · "
     "*Compare* GM vs EM ranking · *Why* an EM scores a grasp so · *Replay* a trial · "
-    "*Tune* a grasp · *Record* a .rrd.  \n"
+    "*Tune* a grasp · *Teach* a grasp of your own · *Record* a .rrd.  \n"
     "Select a grasp by clicking its hand in 3D or a row in *Browse*; its trial replays in 3D."
 )
 

@@ -6,7 +6,7 @@ docs/screenshots/ (headless Debian chromium through playwright; never `playwrigh
 Each workspace is put in a state a user would look at: Browse filtered to failures, a Scene
 with a candidate selected (and one after a live GM2 proposal), Compare side by side with the
 filtered-set curves, Replay paused at the failure's moment, Tune after a GA1 run, Record after
-a recording, and Why after an explanation of the EM's top candidate.
+a recording, Why after an explanation, and Teach with a tested grasp of the EM's top candidate.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from ddg_viz._defaults import DEMO_DATA, EM_CHECKPOINTS
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
         "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
 SIZES = ((1440, 900), (1024, 700))
+SHOTS = ("Browse", "Scene", "GM2", "Why", "Compare", "Replay", "Tune", "Teach", "Record")
 TAB_OF = {"GM2": "Scene"}
 """Shots of a workspace in another state: shot name → the tab it shows."""
 
@@ -80,6 +81,14 @@ def prepare(s, tab: str) -> None:
         gm.gui_gm.value = "GM2"
         gm.propose()
         s.select_candidate(int(s.top(1)[0]))
+    elif tab == "Teach":  # a grasp authored on a training object and tested
+        s.open_scene("shaker_000-2")
+        t = s.panels["teach"]
+        t.start()
+        c = s.candidates
+        ok = [i for i in s.top(len(c)) if c.outcome[i] == "success"]
+        t.set_grasp(c.waypoints[int(ok[0])][-1])
+        t.gui_status.content = t.test()
     elif tab == "Why":  # the EM's gradient and occlusion map of its top candidate
         s.select_candidate(int(s.top(1)[0]))
         s.panels["why"].explain()
@@ -92,7 +101,7 @@ def main(out: Path, only: set[str] | None = None) -> None:
     try:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
-            for tab in ("Browse", "Scene", "GM2", "Why", "Compare", "Replay", "Tune", "Record"):
+            for tab in SHOTS:
                 if only and tab not in only:
                     continue
                 for w, h in SIZES[:1] if tab == "GM2" else SIZES:

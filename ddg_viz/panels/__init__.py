@@ -9,6 +9,7 @@ from ddg_viz.panels.gm import GMPanel
 from ddg_viz.panels.record import RecordPanel
 from ddg_viz.panels.replay import ReplayPanel
 from ddg_viz.panels.scene import ScenePanel
+from ddg_viz.panels.teach import TeachPanel
 from ddg_viz.panels.tune import TunePanel
 from ddg_viz.panels.why import WhyPanel
 
@@ -20,6 +21,7 @@ PANEL_CLASSES = (
     WhyPanel,
     ReplayPanel,
     TunePanel,
+    TeachPanel,
     RecordPanel,
 )
 
@@ -32,6 +34,7 @@ __all__ = [
     "RecordPanel",
     "ReplayPanel",
     "ScenePanel",
+    "TeachPanel",
     "TunePanel",
     "WhyPanel",
     "build_panels",

@@ -21,9 +21,11 @@ from ddg.gm.demos._build import (
 from ddg.gm.demos._contact import ObjectDistance, close_to_contact, link_distances
 from ddg.gm.demos._plan import GraspPlan, finger_config, realise
 from ddg.gm.demos._recipes import RECIPES, Setup
+from ddg.gm.demos._record import APPROACH_M, demo_waypoints, record_demonstration
 from ddg.gm.demos._sheet import draw_grasp, render_contact_sheet
 
 __all__ = [
+    "APPROACH_M",
     "DATA_DIR",
     "DEMO_FRICTION",
     "DEMO_OBJECTS",
@@ -35,12 +37,14 @@ __all__ = [
     "close_to_contact",
     "controlled_scene",
     "demo_scene",
+    "demo_waypoints",
     "demonstration_path",
     "draw_grasp",
     "finger_config",
     "link_distances",
     "load_demonstrations",
     "realise",
+    "record_demonstration",
     "render_contact_sheet",
     "stored_outcome",
 ]

@@ -16,7 +16,26 @@ from ddg.errors import ConfigError, DdgError, known
 from ddg.gm._demonstration import GRASP_TYPES, Demonstration
 from ddg.gm.demos._build import _cloud
 
-__all__ = ["record_demonstration"]
+__all__ = ["APPROACH_M", "demo_waypoints", "record_demonstration"]
+
+APPROACH_M = 0.1
+"""How far back along the palm normal an authored approach starts, m (GM1's approach_distance)."""
+
+
+def demo_waypoints(hand, grasp: np.ndarray, pregrasp: np.ndarray | None = None,
+                   n_waypoints: int = 10) -> np.ndarray:  # fmt: skip
+    """The approach of an authored grasp (7 + D): a straight line to it along the palm normal
+    from :data:`APPROACH_M` back, the joints moving from ``pregrasp`` (default the hand's open
+    pre-shape) to the grasp's, as GM1 builds its proposals' approaches."""
+    from ddg.geometry import quat_to_matrix
+    from ddg.sim import straight_approach
+
+    g = np.asarray(grasp, np.float64)
+    if g.shape != (7 + hand.n_joints,):
+        raise ConfigError(f"grasp has shape {g.shape}; expected ({7 + hand.n_joints},)")
+    q_start = hand.open_config if pregrasp is None else np.asarray(pregrasp, np.float64)
+    normal = quat_to_matrix(g[3:7]) @ hand.palm_normal
+    return straight_approach(g[:3], g[3:7], g[7:], normal, APPROACH_M, n_waypoints, q_start)
 
 
 def record_demonstration(

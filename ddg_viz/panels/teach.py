@@ -1,0 +1,391 @@
+"""Teach: author a demonstration on the open scene's object, test it in simulation, save it,
+learn a grasp model from the saved ones and propose with it (issue #17; beyond the paper).
+
+The grasp is edited as one waypoint (wrist pose + joints, the app's hand): a transform gizmo at
+the wrist, the wrist's position and roll-pitch-yaw as numbers, a slider per joint (coupled joints
+follow their leader), the hand's open and closed presets, and the whole waypoint as text (27
+numbers for the built-in hand) to paste or copy. The read-out lists each link's signed distance
+to the object (negative: penetration). *Test* runs the paper's trial of the grasp's approach
+(``ddg.gm.demos.demo_waypoints``: a straight approach along the palm normal from the open
+pre-shape) and replays it in the Replay tab; only a tested, successful grasp can be *Saved*, as
+a demonstration file (``ddg.gm.demos.record_demonstration``) in ``<record dir>/demos/``. *Learn*
+learns GM1 from every demonstration there (``ddg.gm.learn_gm``); *Propose* runs it on the
+shown view of whatever scene is open and makes its proposals the candidates.
+"""
+
+from __future__ import annotations
+
+import re
+import threading
+import time
+
+import numpy as np
+
+from ddg.errors import ConfigError, DdgError
+from ddg.gm import GRASP_TYPES
+from ddg_viz._hands import HandRig, hand
+from ddg_viz._scene_data import Candidates
+from ddg_viz.panels._base import Panel
+
+NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
+TOUCH_M = 0.005
+"""Links nearer the object than this are listed as touching, m."""
+
+
+def rpy_to_wxyz(rpy_deg) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_euler("xyz", rpy_deg, degrees=True).as_quat()
+    return np.array([w, x, y, z])
+
+
+def wxyz_to_rpy(q) -> np.ndarray:
+    """Roll, pitch, yaw (extrinsic xyz, degrees); at ±90° pitch any split of roll and yaw that
+    gives the rotation is returned (scipy's gimbal-lock warning is silenced)."""
+    import warnings
+
+    from scipy.spatial.transform import Rotation
+
+    w, x, y, z = np.asarray(q, np.float64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return Rotation.from_quat([x, y, z, w]).as_euler("xyz", degrees=True)
+
+
+def parse_waypoint(text: str, dim: int) -> np.ndarray:
+    """``dim`` numbers separated by commas or spaces (brackets allowed) → (dim,) float64."""
+    parts = [p for p in re.split(r"[\s,\[\]]+", text.strip()) if p]
+    try:
+        vals = np.array([float(p) for p in parts], np.float64)
+    except ValueError:
+        raise ConfigError(f"the grasp must be {dim} numbers; got {text[:60]!r}") from None
+    if vals.shape != (dim,) or not np.all(np.isfinite(vals)):
+        raise ConfigError(f"the grasp must be {dim} finite numbers; got {len(vals)}")
+    return vals
+
+
+def free_path(folder, stem: str, suffix: str):
+    """``folder/stem+suffix``, else the first free ``stem-N`` (N = 2, 3, …), created empty
+    (exclusively) so that no other page takes it; ``folder`` is created."""
+    from pathlib import Path
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    for n in range(1, 10_000):
+        path = folder / (f"{stem}{suffix}" if n == 1 else f"{stem}-{n}{suffix}")
+        try:
+            path.open("x").close()
+            return path
+        except FileExistsError:
+            continue
+    raise DdgError(f"no free file name for {stem}{suffix} in {folder}")
+
+
+def start_pose(h, mesh_world) -> np.ndarray:
+    """A first grasp to edit: the open hand 15 cm above the object's top, palm down."""
+    g = np.zeros(7 + h.n_joints)
+    lo, hi = mesh_world.bounds
+    g[:3] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.15]
+    from scipy.spatial.transform import Rotation
+
+    rot, _ = Rotation.align_vectors([[0.0, 0.0, -1.0]], [h.palm_normal])
+    x, y, z, w = rot.as_quat()
+    g[3:7] = [w, x, y, z]
+    g[7:] = h.open_config
+    return g
+
+
+class TeachPanel(Panel):
+    key, title, tab = "teach", "Teach a grasp", "Teach"
+
+    def build(self) -> None:
+        self.h = hand(self.s.app.hand_name)
+        self.gui.add_markdown(
+            "Pose the hand on the open scene's object, **Test** it in simulation, **Save** a "
+            "successful one as a demonstration, **Learn** a grasp model from the saved ones and "
+            "**Propose** with it on any scene."
+        )
+        self.gui_start = self.gui.add_button("Start: open hand above the object")
+        self.gui_type = self.gui.add_dropdown("Grasp type", GRASP_TYPES, initial_value="power")
+        self.gui_name = self.gui.add_text("Name", "my_grasp")
+        self.gui_pos = self.gui.add_vector3("Wrist xyz (m)", (0.0, 0.0, 0.3), step=0.001)
+        self.gui_rpy = self.gui.add_vector3("Wrist roll pitch yaw (°)", (0.0, 0.0, 0.0), step=0.5)
+        self.gui_text = self.gui.add_text("Grasp (7 + D numbers)", "")
+        with self.gui.add_folder("Joints", expand_by_default=False):
+            self.gui_open = self.gui.add_button("Open preset")
+            self.gui_close = self.gui.add_button("Closed preset")
+            followers = {c.joint for c in self.h.spec.coupling}
+            self.gui_joints = [
+                self.gui.add_slider(
+                    n, float(lo), float(hi), 0.01, float(q0), disabled=n in followers
+                )  # fmt: skip
+                for n, lo, hi, q0 in zip(
+                    self.h.joint_names, self.h.lower, self.h.upper, self.h.open_config, strict=True
+                )  # fmt: skip
+            ]
+        self.gui_contacts = self.gui.add_markdown("")
+        self.gui_test = self.gui.add_button("Test in simulation", disabled=True)
+        self.gui_save = self.gui.add_button("Save demonstration", disabled=True)
+        self.gui_learn = self.gui.add_button("Learn GM1 from the saved demonstrations")
+        self.gui_propose = self.gui.add_button("Propose on the shown view", disabled=True)
+        self.gui_cancel = self.gui.add_button("Cancel", disabled=True)
+        self.gui_status = self.gui.add_markdown("")
+        self.grasp: np.ndarray | None = None
+        self.tested: dict | None = None
+        self.saved: list = []
+        self.gm = None
+        self.rig: HandRig | None = None
+        self.gizmo = None
+        self.worker: threading.Thread | None = None
+        self._cancel = threading.Event()
+        self._dist = None
+        self._dist_scene = None
+
+        self.gui_start.on_click(lambda _e: self.s.guard("Teach", self.start))
+        self.gui_pos.on_update(lambda _e: self._quiet or self.s.guard("Teach", self._from_fields))
+        self.gui_rpy.on_update(lambda _e: self._quiet or self.s.guard("Teach", self._from_fields))
+        self.gui_text.on_update(lambda _e: self._quiet or self.s.guard("Teach", self._from_text))
+        for j, sl in enumerate(self.gui_joints):
+            sl.on_update(lambda _e, j=j: self._quiet or self.s.guard("Teach", self._joint, j))
+        self.gui_open.on_click(lambda _e: self.s.guard("Teach", self.preset, "open"))
+        self.gui_close.on_click(lambda _e: self.s.guard("Teach", self.preset, "closed"))
+        self.gui_test.on_click(lambda _e: self._background("Test", self.test))
+        self.gui_save.on_click(lambda _e: self._background("Save", self.save))
+        self.gui_learn.on_click(lambda _e: self._background("Learn", self.learn))
+        self.gui_propose.on_click(lambda _e: self._background("Propose", self.propose))
+        self.gui_cancel.on_click(lambda _e: self._cancel.set())
+
+    # -- editing -----------------------------------------------------------------------------
+
+    def _mesh(self):
+        b = self.s.bundle
+        if b is None or b.object_mesh is None:
+            raise DdgError("open a scene first (Browse): the demonstration is on its object")
+        return b
+
+    def start(self) -> None:
+        """Begin a grasp on the open scene's object from the open hand above it."""
+        b = self._mesh()
+        gm = self.s.panels.get("gm")
+        if gm is not None and gm.gui_show.value:  # the candidates would hide the taught hand
+            gm.gui_show.value = False
+            gm.on_rank()
+        self.set_grasp(start_pose(self.h, b.object_mesh))
+
+    def set_grasp(self, g: np.ndarray) -> None:
+        """Show and read out grasp ``g`` (7 + D; joints clipped to limits, couplings applied)."""
+        g = np.array(g, np.float64)
+        if g.shape != (7 + self.h.n_joints,):
+            raise ConfigError(f"the grasp has {g.size} numbers; expected {7 + self.h.n_joints}")
+        g[3:7] /= np.linalg.norm(g[3:7])
+        g[7:] = self.h.apply_coupling(np.clip(g[7:], self.h.lower, self.h.upper))
+        self.grasp = g
+        self.tested = None
+        self.gui_save.disabled = True
+        self.gui_test.disabled = False
+        with self.quiet():
+            self.gui_pos.value = tuple(round(float(v), 4) for v in g[:3])
+            self.gui_rpy.value = tuple(round(float(v), 2) for v in wxyz_to_rpy(g[3:7]))
+            self.gui_text.value = ", ".join(f"{v:.4f}" for v in g)
+            for sl, q in zip(self.gui_joints, g[7:], strict=True):
+                sl.value = float(q)
+        self._draw()
+
+    def _from_fields(self) -> None:
+        if self.grasp is None:
+            return
+        g = self.grasp.copy()
+        g[:3] = self.gui_pos.value
+        g[3:7] = rpy_to_wxyz(self.gui_rpy.value)
+        self.set_grasp(g)
+
+    def _from_text(self) -> None:
+        self.set_grasp(parse_waypoint(self.gui_text.value, 7 + self.h.n_joints))
+
+    def _joint(self, j: int) -> None:
+        if self.grasp is None:
+            return
+        g = self.grasp.copy()
+        g[7 + j] = self.gui_joints[j].value
+        self.set_grasp(g)
+
+    def preset(self, which: str) -> None:
+        """The hand's open pre-shape, or it closed by its closing motion, at the same wrist."""
+        if self.grasp is None:
+            raise DdgError("start a grasp first")
+        g = self.grasp.copy()
+        q = self.h.open_config
+        g[7:] = q if which == "open" else q + self.h.close_amount
+        self.set_grasp(g)
+
+    def _draw(self) -> None:
+        g = self.grasp
+        with self.s.api.atomic():
+            if self.rig is None:
+                self.rig = HandRig(
+                    self.scene, "/teach/hand", self.h.name, color=(90, 160, 230), opacity=0.6
+                )  # fmt: skip - the object shows through the hand
+            self.rig.set_visible(True)
+            self.rig.pose(g)
+            if self.gizmo is None:
+                self.gizmo = self.scene.add_transform_controls(
+                    "/teach/wrist", scale=0.12, position=tuple(g[:3]), wxyz=tuple(g[3:7])
+                )
+
+                @self.gizmo.on_update
+                def _(_e) -> None:
+                    if self.grasp is None:
+                        return
+                    w = self.grasp.copy()
+                    w[:3], w[3:7] = self.gizmo.position, self.gizmo.wxyz
+                    self.s.guard("Teach", self.set_grasp, w)
+            else:
+                self.gizmo.position, self.gizmo.wxyz = tuple(g[:3]), tuple(g[3:7])
+        self.gui_contacts.content = self.contacts_md()
+
+    def link_distances(self) -> np.ndarray:
+        """(L,) signed distance of each hand link to the object, m (negative: inside)."""
+        from ddg.gm.demos import ObjectDistance, link_distances
+
+        b = self._mesh()
+        if self._dist_scene is not b:
+            self._dist, self._dist_scene = ObjectDistance(b.object_mesh), b
+        return link_distances(self.h, self.grasp, self._dist)
+
+    def contacts_md(self) -> str:
+        d = self.link_distances()
+        touch = [(n, v) for n, v in zip(self.h.links, d, strict=True) if v < TOUCH_M]
+        if not touch:
+            return f"*No link within {TOUCH_M * 1000:.0f} mm of the object (nearest " \
+                   f"{d.min() * 1000:.1f} mm).*"  # fmt: skip
+        rows = [f"| {n} | {'**' if v < 0 else ''}{v * 1000:+.1f}{'**' if v < 0 else ''} |"
+                for n, v in sorted(touch, key=lambda t: t[1])]  # fmt: skip
+        return "| link touching | mm (− inside) |\n| --- | ---: |\n" + "\n".join(rows)
+
+    # -- the long steps ----------------------------------------------------------------------
+
+    def _background(self, what: str, fn) -> None:
+        if self.worker is not None and self.worker.is_alive():
+            self.s.notify(what, "another step of this page is still running")
+            return
+        self._cancel.clear()
+
+        def run() -> None:
+            t0 = time.perf_counter()
+            self.gui_cancel.disabled = False
+            self.gui_status.content = f"*{what} …*"
+            try:
+                out = self.s.guard(what, fn)
+                if self._cancel.is_set():
+                    self.gui_status.content = f"{what} cancelled"
+                elif out is not None:
+                    self.gui_status.content = f"{out} ({time.perf_counter() - t0:.1f} s)"
+            finally:
+                self.gui_cancel.disabled = True
+
+        self.worker = threading.Thread(target=run, daemon=True)
+        self.worker.start()
+
+    def wait(self, timeout: float = 120.0) -> None:
+        if self.worker is not None:
+            self.worker.join(timeout)
+
+    def test(self) -> str:
+        """The paper's trial of the grasp's approach; a recorded trial goes to Replay."""
+        from ddg.gm.demos import demo_waypoints
+        from ddg.sim import simulate
+
+        if self.grasp is None:
+            raise DdgError("start a grasp first")
+        b = self._mesh()
+        w = demo_waypoints(self.h, self.grasp)
+        trial = simulate(b.scene, w)
+        if self._cancel.is_set():
+            return None
+        self.tested = {"grasp": self.grasp.copy(), "outcome": trial.outcome,
+                       "cause": trial.cause, "scene_id": b.scene_id}  # fmt: skip
+        self.gui_save.disabled = not trial.success
+        replay = self.s.panels.get("replay")
+        if replay is not None and trial.recording is not None and trial.recording.n_frames:
+            replay.show_trial(trial.recording, "taught grasp", trial.outcome, trial.cause, w)
+        cause = f" ({trial.cause})" if trial.cause else ""
+        more = "; **Save** keeps it" if trial.success else "; only a success can be saved"
+        return f"trial: **{trial.outcome}**{cause}{more}"
+
+    def demo_dir(self):
+        return self.s.app.record_dir / "demos"
+
+    def save(self) -> str:
+        """Write the tested, successful grasp as a demonstration (never overwriting a file)."""
+        from ddg.gm.demos import demo_waypoints, record_demonstration
+        from ddg.objects import make_object
+
+        t = self.tested
+        if t is None or t["outcome"] != "success" or not np.array_equal(t["grasp"], self.grasp):
+            raise DdgError("test the grasp first: only a successful trial can be saved")
+        name = self.gui_name.value.strip()
+        if not NAME.match(name):
+            raise ConfigError(
+                f"name {name!r}: use 1-64 letters, digits, '_' or '-' (it names the file)"
+            )
+        b = self._mesh()
+        w = demo_waypoints(self.h, self.grasp)
+        demo, _ = record_demonstration(b.scene, make_object(b.scene.object_id), w,
+                                       self.gui_type.value, self.h.name, name=name)  # fmt: skip
+        folder = self.demo_dir()
+        path = free_path(folder, name, ".npz")
+        demo.save(path)
+        self.saved.append(path)
+        return f"saved **{path.name}** ({len(demo.cloud)} cloud points) in {folder}"
+
+    def learn(self) -> str:
+        """GM1 from every demonstration in the demonstration folder."""
+        from ddg.gm._learn import learn_gm, load_demo_dir
+
+        demos = load_demo_dir(self.demo_dir(), self.h.name)
+        if self._cancel.is_set():
+            return None
+        gm = learn_gm(demos, "gm1")
+        if self._cancel.is_set():
+            return None
+        path = self.s.app.record_dir / "taught-gm1.npz"
+        gm.save(path)
+        self.gm = gm
+        self.gui_propose.disabled = False
+        return f"learned GM1 from {len(demos)} demonstrations; wrote {path.name}"
+
+    def propose(self) -> str:
+        """The learned GM's proposals on the shown view become the candidates."""
+        s = self.s
+        if self.gm is None:
+            raise DdgError("learn a grasp model first")
+        b, vid = s.bundle, s.view_id
+        if b is None or vid is None:
+            raise DdgError("open a scene first")
+        props = self.gm.propose(b.cloud(vid), b.view(vid).T_world_cam[:3, 3], rng=0, per_type=10)
+        if self._cancel.is_set():
+            return None
+        m = len(props)
+        cands = Candidates(
+            waypoints=np.asarray(props.waypoints), grasp_type=np.asarray(props.grasp_type),
+            likelihood=np.asarray(props.likelihood), gm_rank=np.asarray(props.rank),
+            outcome=[None] * m, cause=[None] * m, grasp_id=np.full(m, -1),
+            view_id=np.full(m, vid), stored_em={}, source="taught GM1 live", proposals=props,
+            proposing_view=int(vid),
+        )  # fmt: skip
+        for key in ("replay", "tune", "compare", "why"):
+            p = s.panels.get(key)
+            if p is not None:
+                p.on_scene()
+        s.set_candidates(cands)
+        self.proposed = cands
+        return f"the taught GM1 proposed {m} grasps on {b.scene_id} view {vid} (Scene tab)"
+
+    def on_scene(self) -> None:
+        self.tested = None
+        self.gui_save.disabled = True
+        if self.rig is not None and self.grasp is not None:
+            self.gui_contacts.content = self.contacts_md()
+
+    def close(self) -> None:
+        self._cancel.set()
