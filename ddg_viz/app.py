@@ -55,6 +55,7 @@ class App:
         serve: bool = True,
         record_dir: str | Path | None = None,
         scene: str | None = None,
+        hand_specs: list[str | Path] | None = None,
     ) -> None:
         self.errors: list[tuple[str, str]] = []
         self.record_dir = Path(record_dir) if record_dir else Path.cwd() / D.RECORD_DIR
@@ -64,6 +65,9 @@ class App:
         self.hand_name = (
             self.dataset.info.get("hand", {}).get("name", D.HAND) if self.dataset else D.HAND
         )
+        self.teach_hands = self._teach_hands(hand_specs or [])
+        """Hands the Teach workspace offers: the store's, the other built-in ones, then each
+        ``hand_specs`` path (a spec.toml or its folder), checked when the app starts."""
         self.bundles = BundleCache()
         self.set_scores = SetScoreCache()
         """Compare's filtered-set samples and scores, shared by every page (a reloaded one too)."""
@@ -275,6 +279,15 @@ class App:
         self.sessions[s.client_id] = s
         return s
 
+    def _teach_hands(self, specs: list) -> list[str]:
+        from ddg.hands import builtin_hands, load_hand
+
+        keys = [self.hand_name] + [n for n in builtin_hands() if n != self.hand_name]
+        for spec in specs:
+            load_hand(spec)  # a bad spec is one HandError naming the file, before serving
+            keys.append(str(Path(spec).resolve()))
+        return list(dict.fromkeys(keys))
+
     def stop(self) -> None:
         for s in list(self.sessions.values()):
             s.close()
@@ -297,10 +310,18 @@ def main(argv: list[str] | None = None) -> None:
         help=f"folder for the Record workspace's .rrd files (default ./{D.RECORD_DIR})",
     )
     p.add_argument("--scene", default=None, help="scene a new page opens (default: the first)")
+    p.add_argument(
+        "--hand-spec",
+        action="append",
+        default=[],
+        metavar="PATH",
+        help="another hand for the Teach workspace: a spec.toml or its folder (repeatable)",
+    )
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     try:
-        app = App(a.data, a.em, a.layout, a.host, a.port, record_dir=a.record_dir, scene=a.scene)
+        app = App(a.data, a.em, a.layout, a.host, a.port, record_dir=a.record_dir, scene=a.scene,
+                  hand_specs=a.hand_spec)  # fmt: skip
     except DdgError as exc:
         p.exit(2, f"ddg-viz: {exc}\n")
     try:

@@ -43,7 +43,10 @@ def test_a_successful_trial_is_saved_as_a_demonstration(recorded):
     d = Demonstration.load(out)
     assert d.name == "my power" and d.hand == "dlr2" and d.grasp_type_name == "power"
     assert d.object_id == "can_000" and d.scene["scene_id"] == "can_000-0"
-    assert np.array_equal(d.waypoints, shipped.waypoints)
+    assert np.array_equal(d.waypoints[:-1], shipped.waypoints[:-1])  # the approach as given
+    # the demonstrated grasp is the hand as it held the can: near the given wrist, fingers on it
+    assert np.linalg.norm(d.waypoints[-1, :3] - shipped.waypoints[-1, :3]) < 0.02
+    assert not np.array_equal(d.waypoints[-1, 7:], shipped.waypoints[-1, 7:])
     assert np.array_equal(d.pregrasp_config, shipped.waypoints[0, 7:])
     assert len(d.cloud) > 500 and len(d.viewpoints) >= 3
     assert "trial outcome: success" in d.notes
@@ -118,3 +121,24 @@ def test_learn_gm2_and_a_hand_mismatch(folder, tmp_path, capsys):
                  str(tmp_path / "s.npz")]) == 2  # fmt: skip
     assert "not for hand 'shadow'" in capsys.readouterr().err
     assert GRASP_TYPES.index("power") in set(int(m.grasp_type) for m in gm2.models)
+
+
+def test_contact_grasp_carries_the_wrist_back_to_the_objects_start():
+    """The object slid 2 cm along x while the fingers closed: the held grasp, in the object's
+    start frame, is the wrist 2 cm back; the joints are those at the end of closing."""
+    from types import SimpleNamespace
+
+    from ddg.gm.demos._record import contact_grasp
+
+    eye = [1.0, 0.0, 0.0, 0.0]
+    rec = SimpleNamespace(
+        phase=np.array([0, 1, 1, 2]),
+        object_pose=np.array([[0, 0, 0.05, *eye], [0, 0, 0.05, *eye], [0.02, 0, 0.05, *eye],
+                              [0.02, 0, 0.2, *eye]]),
+        wrist=np.array([[0.1, 0, 0.1, *eye]] * 4),
+        joints=np.array([[0.0, 0.0], [0.1, 0.2], [0.3, 0.4], [0.3, 0.4]]),
+    )  # fmt: skip
+    g = contact_grasp(rec, np.zeros(9))
+    assert np.allclose(g[:3], [0.08, 0, 0.1]) and np.allclose(g[3:7], eye)
+    assert np.allclose(g[7:], [0.3, 0.4])
+    assert np.array_equal(contact_grasp(None, np.ones(9)), np.ones(9))

@@ -261,3 +261,13 @@ def test_attached_hand_follows_its_mocap_target():
     assert np.linalg.norm(pose[:3] - target) < 1e-3
     assert abs(abs(pose[6]) - 1.0) < 1e-3
     np.testing.assert_allclose(ids.joint_positions(data), hand.open_config, atol=0.02)
+
+
+def test_a_hand_loaded_from_its_path_is_then_known_by_name(tmp_path):
+    """What records only a hand's name (a demonstration, a learned GM) finds a spec-path hand
+    once it was loaded; before that, the name is unknown."""
+    path = write_spec(tmp_path, lambda t: t.replace('name = "dlr2"', 'name = "myhand"'))
+    with pytest.raises(HandError, match="unknown hand 'myhand'"):
+        load_hand("myhand")
+    h = load_hand(path)
+    assert h.name == "myhand" and load_hand("myhand") is h

@@ -9,6 +9,7 @@ import pytest
 from test_viz_session import demo_data_or_skip, free_port
 
 from ddg.data import Dataset
+from ddg.errors import HandError
 from ddg.gm._demonstration import Demonstration
 from ddg.gm.demos import demo_waypoints
 from ddg.hands import load_hand
@@ -105,3 +106,58 @@ def test_a_failed_test_cannot_be_saved(app):
     assert t.gui_save.disabled
     with pytest.raises(Exception, match="only a successful trial"):
         t.save()
+
+
+SHADOW_GRASPS = (
+    # Side power grasps (7 + 22 numbers) that a person types into the editor for the Shadow
+    # hand; found by scripts/make_shadow_demos.py --scene power=shaker_000-2 (seed 0) and
+    # --scene power_edge=shaker_000-2 --seed 3: from two sides of the shaker, fingers across it.
+    ("shaker_000-2", "0.00107, 0.12189, 0.07292, -0.55169, -0.42242, 0.60884, -0.38277, "
+                     + ", ".join(["0"] * 17 + ["0.9"] + ["0"] * 4)),
+    ("shaker_000-2", "-0.05562, -0.07455, 0.0747, -0.19468, 0.67715, 0.19305, 0.68286, "
+                     + ", ".join(["0"] * 17 + ["0.9"] + ["0"] * 4)),
+)  # fmt: skip
+"""(training scene, Shadow grasp as typed) whose authored approach succeeds there."""
+
+
+@pytest.fixture
+def shadow():
+    pytest.importorskip("gymnasium_robotics", reason="the shadow extra: pip install ddg[shadow]")
+    return load_hand("shadow")
+
+
+def test_teach_the_shadow_hand_two_demonstrations_learn_propose_and_simulate(app, shadow):
+    s = app.session_for_test()
+    t = s.panels["teach"]
+    assert "shadow" in app.teach_hands
+    with pytest.raises(Exception, match="expected one of"):
+        t.set_hand("no_such_hand")
+    for k, (sid, text) in enumerate(SHADOW_GRASPS):
+        s.open_scene(sid)
+        t.set_hand("shadow")
+        assert len(t.gui_joints) == shadow.n_joints and t.rig.hand.name == "shadow"
+        assert t.demo_dir().name == "shadow"
+        t.gui_text.value = text
+        t._from_text()
+        assert "success" in t.test(), sid
+        assert s.panels["replay"].rig_hand == "shadow"
+        t.gui_name.value = f"shadow_{k}"
+        assert "saved" in t.save()
+    assert len(list(t.demo_dir().glob("*.npz"))) == len(SHADOW_GRASPS)
+    assert f"learned GM1 from {len(SHADOW_GRASPS)}" in t.learn()
+    s.open_scene(TEST_SCENE)
+    stored = s.candidates
+    assert "shown on the shadow hand" in t.propose()
+    assert s.candidates is stored  # another hand's proposals are not the store hand's candidates
+    assert t.proposed is not None and t.proposal_rig.hand.name == "shadow"
+    out = t.simulate_proposal()
+    assert "proposal 1 on" in out and t.sim_result is not None
+    print(f"Shadow taught GM1's top grasp on {TEST_SCENE}: {t.sim_result}")
+    t.set_hand(app.hand_name)  # back to the store's hand: its own sliders and folder
+    assert len(t.gui_joints) == load_hand(app.hand_name).n_joints and t.proposed is None
+
+
+def test_a_bad_hand_spec_is_refused_when_the_app_starts(tmp_path):
+    demo_data_or_skip()
+    with pytest.raises(HandError, match="no spec.toml at that path"):
+        App(DEMO_DATA, None, "browse", serve=False, hand_specs=[tmp_path / "nope"])

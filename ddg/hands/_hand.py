@@ -223,11 +223,17 @@ _CACHE: dict[Path, Hand] = {}
 
 
 def load_hand(name_or_path: str | Path = "dlr2") -> Hand:
-    """A hand by built-in name ("dlr2", "shadow") or by the path of a spec.toml (cached)."""
+    """A hand by built-in name ("dlr2", "shadow") or by the path of a spec.toml (cached).
+
+    Once loaded from a path, the hand is also known by its name in this process, so what
+    records only the name (a demonstration, a grasp model) finds it again."""
     builtin = builtin_hands()
     key = str(name_or_path)
+    by_name = {h.name: h for h in _CACHE.values()}
     if key in builtin:
         path = builtin[key]
+    elif key in by_name and not Path(key).exists():
+        return by_name[key]  # a hand loaded from its spec path is then known by its name
     else:
         path = Path(name_or_path)
         if path.is_dir():

@@ -125,6 +125,8 @@ class ReplayPanel(ReplayDrawing, ReplayJobs, Panel):
         self.fingers = None
         self.resim = None
         self.rig: HandRig | None = None
+        self.rig_hand = self.s.app.hand_name
+        """The hand of the trial shown (the store's, or the Teach workspace's)."""
         self.object_frame = None
         self._object_scene = None
         self._nodes: dict = {}
@@ -215,25 +217,48 @@ class ReplayPanel(ReplayDrawing, ReplayJobs, Panel):
         self.gui_simulate.visible = True
 
     def show_trial(
-        self, recording, title: str, outcome: str | None, cause: str | None, waypoints=None
+        self,
+        recording,
+        title: str,
+        outcome: str | None,
+        cause: str | None,
+        waypoints=None,
+        hand_name: str | None = None,
     ) -> None:
         """Replay a trial: ``recording`` (a TrialRecording) under ``title`` with its outcome and
         cause (the Tune panel shows a tuned grasp's trial here). A collided trial has no
-        recording: pass its ``waypoints`` (W, 7 + D) to replay its table precheck instead."""
+        recording: pass its ``waypoints`` (W, 7 + D) to replay its table precheck instead.
+        ``hand_name`` is the trial's hand when it is not the store's (the Teach workspace's);
+        such a trial's hand–table contacts are not derived (the scene's model holds the store's
+        hand)."""
+        other = hand_name is not None and hand_name != self.s.app.hand_name
         if recording is None or recording.n_frames == 0:
+            if other:
+                self._token += 1
+                self._show_empty(f"**{title}** · {self._outcome_words(outcome, cause)}")
+                return
             if outcome == "collided" and waypoints is not None:
                 self._token += 1
                 self._show_empty(f"**{title}** · {self._outcome_words(outcome, cause)}")
                 self._precheck_bg(np.asarray(waypoints), title, outcome, cause)
                 return
             raise DdgError(f"{title}: the trial has no recording to replay (outcome {outcome})")
-        self._set_trial(recording, title, outcome, cause, table=None, kinematic=False)
-        self._table_bg()
+        self._set_trial(recording, title, outcome, cause, table=None, kinematic=False,
+                        hand_name=hand_name)  # fmt: skip
+        if not other:
+            self._table_bg()
 
-    def _set_trial(self, rec, title, outcome, cause, table, kinematic) -> None:
+    def _set_trial(
+        self, rec, title, outcome, cause, table, kinematic, hand_name: str | None = None
+    ) -> None:
         self.pause()
         self._token += 1
-        h = hand(self.s.app.hand_name)
+        hand_name = hand_name or self.s.app.hand_name
+        if self.rig is not None and hand_name != self.rig_hand:
+            self.rig.remove()
+            self.rig = None
+        self.rig_hand = hand_name
+        h = hand(hand_name)
         self.recording, self.title = rec, title
         self.outcome, self.cause = outcome, cause
         self.table, self.kinematic = table, kinematic
@@ -319,7 +344,7 @@ class ReplayPanel(ReplayDrawing, ReplayJobs, Panel):
             self.rig = HandRig(
                 self.scene,
                 "/replay/hand",
-                self.s.app.hand_name,
+                self.rig_hand,
                 opacity=float(self.gui_opacity.value),
             )
         self.rig.set_visible(bool(self.gui_hand.value))

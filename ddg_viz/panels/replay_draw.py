@@ -131,7 +131,7 @@ class ReplayDrawing:
 
     def _draw_contacts(self, k: int) -> None:
         self._clear_contacts()
-        rec, h = self.recording, hand(self.s.app.hand_name)
+        rec, h = self.recording, hand(self.rig_hand)
         ct = rec.contacts(k)
         if self.gui_contacts.value and len(ct["force"]):
             f = np.asarray(ct["force"], np.float64)
@@ -219,7 +219,7 @@ class ReplayDrawing:
         )
 
     def _finger_table(self, k: int) -> None:
-        rows = frame_finger_table(self.recording, k, hand(self.s.app.hand_name))
+        rows = frame_finger_table(self.recording, k, hand(self.rig_hand))
         if not rows:
             self.gui_fingers.content = (
                 '<div style="font-size:12px">No finger touches the object at this frame.</div>'

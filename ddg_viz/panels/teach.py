@@ -1,16 +1,20 @@
 """Teach: author a demonstration on the open scene's object, test it in simulation, save it,
 learn a grasp model from the saved ones and propose with it (issue #17; beyond the paper).
 
-The grasp is edited as one waypoint (wrist pose + joints, the app's hand): a transform gizmo at
+The grasp is edited as one waypoint (wrist pose + joints) of the chosen hand (the store's, any
+other built-in one such as Shadow, or a spec given with ``ddg-viz --hand-spec PATH``): a
+transform gizmo at
 the wrist, the wrist's position and roll-pitch-yaw as numbers, a slider per joint (coupled joints
 follow their leader), the hand's open and closed presets, and the whole waypoint as text (27
 numbers for the built-in hand) to paste or copy. The read-out lists each link's signed distance
 to the object (negative: penetration). *Test* runs the paper's trial of the grasp's approach
 (``ddg.gm.demos.demo_waypoints``: a straight approach along the palm normal from the open
 pre-shape) and replays it in the Replay tab; only a tested, successful grasp can be *Saved*, as
-a demonstration file (``ddg.gm.demos.record_demonstration``) in ``<record dir>/demos/``. *Learn*
-learns GM1 from every demonstration there (``ddg.gm.learn_gm``); *Propose* runs it on the
-shown view of whatever scene is open and makes its proposals the candidates.
+a demonstration file (``ddg.gm.demos.record_demonstration``) in ``<record dir>/demos/<hand>/``.
+*Learn* learns GM1 from every demonstration there (``ddg.gm.learn_gm``); *Propose* runs it on
+the shown view of whatever scene is open: each proposal can be shown on the hand and the shown
+one simulated (and replayed) with that hand; for the store's hand the proposals also become the
+candidates, so the EMs rank them and every tab sees them.
 """
 
 from __future__ import annotations
@@ -99,11 +103,16 @@ class TeachPanel(Panel):
     key, title, tab = "teach", "Teach a grasp", "Teach"
 
     def build(self) -> None:
-        self.h = hand(self.s.app.hand_name)
+        self.hand_key = self.s.app.hand_name
+        """What ``load_hand`` takes for the chosen hand: a built-in name or a spec path."""
+        self.h = hand(self.hand_key)
         self.gui.add_markdown(
             "Pose the hand on the open scene's object, **Test** it in simulation, **Save** a "
             "successful one as a demonstration, **Learn** a grasp model from the saved ones and "
             "**Propose** with it on any scene."
+        )
+        self.gui_hand = self.gui.add_dropdown(
+            "Hand", tuple(self.s.app.teach_hands), initial_value=self.hand_key
         )
         self.gui_start = self.gui.add_button("Start: open hand above the object")
         self.gui_type = self.gui.add_dropdown("Grasp type", GRASP_TYPES, initial_value="power")
@@ -111,10 +120,64 @@ class TeachPanel(Panel):
         self.gui_pos = self.gui.add_vector3("Wrist xyz (m)", (0.0, 0.0, 0.3), step=0.001)
         self.gui_rpy = self.gui.add_vector3("Wrist roll pitch yaw (°)", (0.0, 0.0, 0.0), step=0.5)
         self.gui_text = self.gui.add_text("Grasp (7 + D numbers)", "")
-        with self.gui.add_folder("Joints", expand_by_default=False):
+        self.gui_joint_folder = self.gui.add_folder("Joints", expand_by_default=False)
+        with self.gui_joint_folder:
             self.gui_open = self.gui.add_button("Open preset")
             self.gui_close = self.gui.add_button("Closed preset")
-            followers = {c.joint for c in self.h.spec.coupling}
+        self.gui_joints: list = []
+        self._joint_sliders()
+        self.gui_contacts = self.gui.add_markdown("")
+        self.gui_test = self.gui.add_button("Test in simulation", disabled=True)
+        self.gui_save = self.gui.add_button("Save demonstration", disabled=True)
+        self.gui_learn = self.gui.add_button("Learn GM1 from the saved demonstrations")
+        self.gui_propose = self.gui.add_button("Propose on the shown view", disabled=True)
+        self.gui_pick = self.gui.add_slider("Show proposal", 1, 2, 1, 1, disabled=True)
+        self.gui_sim = self.gui.add_button("Simulate the shown proposal", disabled=True)
+        self.gui_cancel = self.gui.add_button("Cancel", disabled=True)
+        self.gui_status = self.gui.add_markdown("")
+        self.grasp: np.ndarray | None = None
+        self.tested: dict | None = None
+        self.saved: list = []
+        self.gm = None
+        self.proposed: Candidates | None = None
+        self.rig: HandRig | None = None
+        self.shown: int | None = None
+        self._proposal_scene = None
+        self.proposal_rig: HandRig | None = None
+        self.sim_result: str | None = None
+        self.gizmo = None
+        self.worker: threading.Thread | None = None
+        self._cancel = threading.Event()
+        self._dist = None
+        self._dist_scene = None
+
+        self.gui_hand.on_update(
+            lambda _e: self._quiet or self.s.guard("Teach", self.set_hand, self.gui_hand.value)
+        )
+        self.gui_start.on_click(lambda _e: self.s.guard("Teach", self.start))
+        self.gui_pos.on_update(lambda _e: self._quiet or self.s.guard("Teach", self._from_fields))
+        self.gui_rpy.on_update(lambda _e: self._quiet or self.s.guard("Teach", self._from_fields))
+        self.gui_text.on_update(lambda _e: self._quiet or self.s.guard("Teach", self._from_text))
+        self.gui_open.on_click(lambda _e: self.s.guard("Teach", self.preset, "open"))
+        self.gui_close.on_click(lambda _e: self.s.guard("Teach", self.preset, "closed"))
+        self.gui_test.on_click(lambda _e: self._background("Test", self.test))
+        self.gui_save.on_click(lambda _e: self._background("Save", self.save))
+        self.gui_learn.on_click(lambda _e: self._background("Learn", self.learn))
+        self.gui_propose.on_click(lambda _e: self._background("Propose", self.propose))
+        self.gui_pick.on_update(
+            lambda _e: self._quiet or self.s.guard("Teach", self.show_proposal, self.gui_pick.value)
+        )
+        self.gui_sim.on_click(lambda _e: self._background("Simulate", self.simulate_proposal))
+        self.gui_cancel.on_click(lambda _e: self._cancel.set())
+
+    # -- the hand ----------------------------------------------------------------------------
+
+    def _joint_sliders(self) -> None:
+        """A slider per joint of the chosen hand, followers of a coupling disabled."""
+        for sl in self.gui_joints:
+            sl.remove()
+        followers = {c.joint for c in self.h.spec.coupling}
+        with self.gui_joint_folder:
             self.gui_joints = [
                 self.gui.add_slider(
                     n, float(lo), float(hi), 0.01, float(q0), disabled=n in followers
@@ -123,37 +186,40 @@ class TeachPanel(Panel):
                     self.h.joint_names, self.h.lower, self.h.upper, self.h.open_config, strict=True
                 )  # fmt: skip
             ]
-        self.gui_contacts = self.gui.add_markdown("")
-        self.gui_test = self.gui.add_button("Test in simulation", disabled=True)
-        self.gui_save = self.gui.add_button("Save demonstration", disabled=True)
-        self.gui_learn = self.gui.add_button("Learn GM1 from the saved demonstrations")
-        self.gui_propose = self.gui.add_button("Propose on the shown view", disabled=True)
-        self.gui_cancel = self.gui.add_button("Cancel", disabled=True)
-        self.gui_status = self.gui.add_markdown("")
-        self.grasp: np.ndarray | None = None
-        self.tested: dict | None = None
-        self.saved: list = []
-        self.gm = None
-        self.rig: HandRig | None = None
-        self.gizmo = None
-        self.worker: threading.Thread | None = None
-        self._cancel = threading.Event()
-        self._dist = None
-        self._dist_scene = None
-
-        self.gui_start.on_click(lambda _e: self.s.guard("Teach", self.start))
-        self.gui_pos.on_update(lambda _e: self._quiet or self.s.guard("Teach", self._from_fields))
-        self.gui_rpy.on_update(lambda _e: self._quiet or self.s.guard("Teach", self._from_fields))
-        self.gui_text.on_update(lambda _e: self._quiet or self.s.guard("Teach", self._from_text))
         for j, sl in enumerate(self.gui_joints):
             sl.on_update(lambda _e, j=j: self._quiet or self.s.guard("Teach", self._joint, j))
-        self.gui_open.on_click(lambda _e: self.s.guard("Teach", self.preset, "open"))
-        self.gui_close.on_click(lambda _e: self.s.guard("Teach", self.preset, "closed"))
-        self.gui_test.on_click(lambda _e: self._background("Test", self.test))
-        self.gui_save.on_click(lambda _e: self._background("Save", self.save))
-        self.gui_learn.on_click(lambda _e: self._background("Learn", self.learn))
-        self.gui_propose.on_click(lambda _e: self._background("Propose", self.propose))
-        self.gui_cancel.on_click(lambda _e: self._cancel.set())
+
+    def set_hand(self, key: str) -> None:
+        """Teach with hand ``key`` (one of the app's teach hands): its sliders, presets and
+        demonstration folder; what was being edited, tested, learned or proposed is dropped."""
+        if key not in self.s.app.teach_hands:
+            raise ConfigError(f"hand {key!r}: expected one of {', '.join(self.s.app.teach_hands)}")
+        if key == self.hand_key:
+            return
+        self.hand_key, self.h = key, hand(key)
+        with self.quiet():
+            self.gui_hand.value = key
+        for rig in (self.rig, self.proposal_rig):
+            if rig is not None:
+                rig.remove()
+        self.rig = self.proposal_rig = None
+        self.grasp = self.tested = self.gm = self.proposed = None
+        self._joint_sliders()
+        for b in (self.gui_test, self.gui_save, self.gui_propose, self.gui_pick, self.gui_sim):
+            b.disabled = True
+        self.gui_contacts.content = ""
+        self.gui_status.content = (
+            f"hand **{self.h.name}**: {self.h.n_joints} joints, {len(self.h.links)} links; "
+            f"demonstrations go to {self.demo_dir()}"
+        )
+        if self.s.bundle is not None and self.s.bundle.object_mesh is not None:
+            self.start()
+
+    def _target(self, b):
+        """The open scene's trial model with the chosen hand (cached per process)."""
+        from ddg.sim import model_for_scene
+
+        return model_for_scene(b.scene, hand=self.hand_key)
 
     # -- editing -----------------------------------------------------------------------------
 
@@ -170,6 +236,8 @@ class TeachPanel(Panel):
         if gm is not None and gm.gui_show.value:  # the candidates would hide the taught hand
             gm.gui_show.value = False
             gm.on_rank()
+        if self.proposal_rig is not None:
+            self.proposal_rig.set_visible(False)
         self.set_grasp(start_pose(self.h, b.object_mesh))
 
     def set_grasp(self, g: np.ndarray) -> None:
@@ -227,6 +295,8 @@ class TeachPanel(Panel):
                 )  # fmt: skip - the object shows through the hand
             self.rig.set_visible(True)
             self.rig.pose(g)
+            if self.gizmo is not None:
+                self.gizmo.visible = True
             if self.gizmo is None:
                 self.gizmo = self.scene.add_transform_controls(
                     "/teach/wrist", scale=0.12, position=tuple(g[:3]), wxyz=tuple(g[3:7])
@@ -299,7 +369,7 @@ class TeachPanel(Panel):
             raise DdgError("start a grasp first")
         b = self._mesh()
         w = demo_waypoints(self.h, self.grasp)
-        trial = simulate(b.scene, w)
+        trial = simulate(self._target(b), w)
         if self._cancel.is_set():
             return None
         self.tested = {"grasp": self.grasp.copy(), "outcome": trial.outcome,
@@ -307,13 +377,14 @@ class TeachPanel(Panel):
         self.gui_save.disabled = not trial.success
         replay = self.s.panels.get("replay")
         if replay is not None and trial.recording is not None and trial.recording.n_frames:
-            replay.show_trial(trial.recording, "taught grasp", trial.outcome, trial.cause, w)
+            replay.show_trial(trial.recording, "taught grasp", trial.outcome, trial.cause, w,
+                              hand_name=self.hand_key)  # fmt: skip
         cause = f" ({trial.cause})" if trial.cause else ""
         more = "; **Save** keeps it" if trial.success else "; only a success can be saved"
         return f"trial: **{trial.outcome}**{cause}{more}"
 
     def demo_dir(self):
-        return self.s.app.record_dir / "demos"
+        return self.s.app.record_dir / "demos" / self.h.name
 
     def save(self) -> str:
         """Write the tested, successful grasp as a demonstration (never overwriting a file)."""
@@ -331,7 +402,7 @@ class TeachPanel(Panel):
         b = self._mesh()
         w = demo_waypoints(self.h, self.grasp)
         demo, _ = record_demonstration(b.scene, make_object(b.scene.object_id), w,
-                                       self.gui_type.value, self.h.name, name=name)  # fmt: skip
+                                       self.gui_type.value, self.hand_key, name=name)  # fmt: skip
         folder = self.demo_dir()
         path = free_path(folder, name, ".npz")
         demo.save(path)
@@ -342,13 +413,13 @@ class TeachPanel(Panel):
         """GM1 from every demonstration in the demonstration folder."""
         from ddg.gm._learn import learn_gm, load_demo_dir
 
-        demos = load_demo_dir(self.demo_dir(), self.h.name)
+        demos = load_demo_dir(self.demo_dir())
         if self._cancel.is_set():
             return None
         gm = learn_gm(demos, "gm1")
         if self._cancel.is_set():
             return None
-        path = self.s.app.record_dir / "taught-gm1.npz"
+        path = self.s.app.record_dir / f"taught-gm1-{self.h.name}.npz"
         gm.save(path)
         self.gm = gm
         self.gui_propose.disabled = False
@@ -366,6 +437,9 @@ class TeachPanel(Panel):
         if self._cancel.is_set():
             return None
         m = len(props)
+        if m == 0:
+            self.proposed = None
+            return f"the taught GM1 found no grasp on {b.scene_id} view {vid}"
         cands = Candidates(
             waypoints=np.asarray(props.waypoints), grasp_type=np.asarray(props.grasp_type),
             likelihood=np.asarray(props.likelihood), gm_rank=np.asarray(props.rank),
@@ -373,17 +447,75 @@ class TeachPanel(Panel):
             view_id=np.full(m, vid), stored_em={}, source="taught GM1 live", proposals=props,
             proposing_view=int(vid),
         )  # fmt: skip
-        for key in ("replay", "tune", "compare", "why"):
-            p = s.panels.get(key)
-            if p is not None:
-                p.on_scene()
-        s.set_candidates(cands)
+        own = self.hand_key == s.app.hand_name
+        if own:  # the store's hand: every tab (EM ranking, Replay, Tune, Why) sees them
+            for key in ("replay", "tune", "compare", "why"):
+                p = s.panels.get(key)
+                if p is not None:
+                    p.on_scene()
+            s.set_candidates(cands)
         self.proposed = cands
-        return f"the taught GM1 proposed {m} grasps on {b.scene_id} view {vid} (Scene tab)"
+        self._proposal_scene = b
+        with self.quiet():
+            self.gui_pick.max = max(m, 2)
+            self.gui_pick.value = 1
+        self.gui_pick.disabled = m < 2
+        self.gui_sim.disabled = False
+        self.show_proposal(1)
+        where = "Scene tab" if own else f"shown on the {self.h.name} hand"
+        return f"the taught GM1 proposed {m} grasps on {b.scene_id} view {vid} ({where})"
+
+    def show_proposal(self, k: int) -> None:
+        """Pose the proposal hand at the final waypoint of the k-th proposal (1 = the GM's best)."""
+        c = self.proposed
+        if c is None:
+            raise DdgError("propose first")
+        order = np.argsort(c.gm_rank, kind="stable")
+        i = int(order[min(max(int(k), 1), len(c)) - 1])
+        self.shown = i
+        with self.s.api.atomic():
+            if self.proposal_rig is None:
+                self.proposal_rig = HandRig(self.scene, "/teach/proposal", self.hand_key,
+                                            color=(235, 150, 60), opacity=0.8)  # fmt: skip
+            self.proposal_rig.set_visible(True)
+            self.proposal_rig.pose(c.waypoints[i][-1])
+        if self.rig is not None:
+            self.rig.set_visible(False)
+        if self.gizmo is not None:
+            self.gizmo.visible = False
+        self.gui_status.content = (
+            f"proposal **{k}** of {len(c)}: {GRASP_TYPES[int(c.grasp_type[i])]}, "
+            f"log-likelihood {float(c.likelihood[i]):.1f}; **Simulate** runs its trial"
+        )
+
+    def simulate_proposal(self) -> str:
+        """The paper's trial of the shown proposal with the chosen hand, replayed in Replay."""
+        from ddg.sim import simulate
+
+        c, b = self.proposed, self.s.bundle
+        if c is None or getattr(self, "shown", None) is None:
+            raise DdgError("propose first")
+        if b is not self._proposal_scene:
+            raise DdgError("the proposals were made on another scene; propose again")
+        w = c.waypoints[self.shown]
+        trial = simulate(self._target(b), w, grasp_type=int(c.grasp_type[self.shown]))
+        if self._cancel.is_set():
+            return None
+        k = int(self.gui_pick.value)
+        self.sim_result = trial.cause or trial.outcome
+        replay = self.s.panels.get("replay")
+        if replay is not None and (trial.recording is not None or trial.outcome == "collided"):
+            replay.show_trial(trial.recording, f"taught GM1 proposal {k}", trial.outcome,
+                              trial.cause, w, hand_name=self.hand_key)  # fmt: skip
+        cause = f" ({trial.cause})" if trial.cause else ""
+        return f"proposal {k} on {b.scene_id} with {self.h.name}: **{trial.outcome}**{cause}"
 
     def on_scene(self) -> None:
         self.tested = None
         self.gui_save.disabled = True
+        if self.proposal_rig is not None:
+            self.proposal_rig.set_visible(False)
+        self.gui_sim.disabled = self.gui_pick.disabled = True
         if self.rig is not None and self.grasp is not None:
             self.gui_contacts.content = self.contacts_md()
 

@@ -6,6 +6,12 @@ a grasp that does not succeed is refused, so a grasp model is never learned from
 demonstration. The object's cloud is captured from :data:`~ddg.gm.demos._build.N_VIEWS` views
 as the shipped demonstrations' are. The pre-grasp configuration ``h^t_c`` (eq. 5–6) is the first
 waypoint's joints unless given.
+
+The demonstrated grasp (the last waypoint kept, whose links' contacts GM1's contact models are
+learned from, §III) is the hand *as it held the object*: the trial's wrist and joints at the end
+of its closing phase, the wrist carried back into the object's initial frame (the cloud's). The
+paper demonstrates grasps with the fingers on the object; an authored grasp is often the open
+pre-shape a few millimetres off the surface, whose links would teach no contact at all.
 """
 
 from __future__ import annotations
@@ -80,6 +86,8 @@ def record_demonstration(
             f"the demonstration's trial on {scene.scene_id} ended in {result.outcome} (cause "
             f"{result.cause}); only a successful demonstration is saved"
         )
+    w = w.copy()
+    w[-1] = contact_grasp(result.recording, w[-1])
     cloud, viewpoints, index = _cloud(scene, obj)
     drift = ", ".join("nan" if np.isnan(v) else f"{v:.3f}" for v in result.lift_drift)
     demo = Demonstration(
@@ -97,3 +105,21 @@ def record_demonstration(
         + f"trial outcome: {result.outcome} (cause {result.cause}; drift {drift})",
     )
     return demo, result
+
+
+def contact_grasp(recording, fallback: np.ndarray) -> np.ndarray:
+    """(7 + D) the hand at the end of a trial's closing phase (phase 1), its wrist expressed
+    relative to the object's pose at the trial's start: the grasp as it held the object.
+    ``fallback`` when the trial recorded no closing frame."""
+    from ddg.geometry import invert, matrix_to_pose, pose_to_matrix
+
+    if recording is None or not np.any(recording.phase == 1):
+        return np.asarray(fallback, np.float64)
+    k = int(np.flatnonzero(recording.phase == 1)[-1])
+    T = lambda pose: pose_to_matrix(np.asarray(pose[:3], np.float64),  # noqa: E731
+                                    np.asarray(pose[3:7], np.float64))  # fmt: skip
+    T_wrist = (
+        T(recording.object_pose[0]) @ invert(T(recording.object_pose[k])) @ T(recording.wrist[k])
+    )
+    p, q = matrix_to_pose(T_wrist)
+    return np.concatenate([p, q, np.asarray(recording.joints[k], np.float64)])
