@@ -26,8 +26,20 @@ from ddg_viz._defaults import DEMO_DATA, EM_CHECKPOINTS
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
         "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
 SIZES = ((1440, 900), (1024, 700))
-SHOTS = ("Browse", "Scene", "GM2", "Why", "Compare", "Replay", "Tune", "Teach", "Shadow", "Record")
-TAB_OF = {"GM2": "Scene", "Shadow": "Teach"}
+SHOTS = (
+    "Browse",
+    "Scene",
+    "GM2",
+    "Why",
+    "Compare",
+    "Replay",
+    "Tune",
+    "Teach",
+    "Shadow",
+    "Library",
+    "Record",
+)
+TAB_OF = {"GM2": "Scene", "Shadow": "Teach", "Library": "Teach"}
 """Shots of a workspace in another state: shot name → the tab it shows."""
 
 
@@ -96,6 +108,16 @@ def prepare(s, tab: str) -> None:
         t.set_grasp([0.00107, 0.12189, 0.07292, -0.55169, -0.42242, 0.60884, -0.38277]
                     + [0.0] * 17 + [0.9] + [0.0] * 4)  # fmt: skip
         t.gui_status.content = t.test()
+    elif tab == "Library":  # a library object in no store, the shipped power grasp on it
+        from ddg.gm._demonstration import Demonstration
+        from ddg.gm.demos import demonstration_path
+
+        s.open_scene("shaker_000-2")
+        t = s.panels["teach"]
+        t.gui_lib.value = "can_000-0"
+        t.use_library()
+        t.set_grasp(Demonstration.load(demonstration_path("power")).waypoints[-1])
+        t.gui_status.content = t.test()
     elif tab == "Why":  # the EM's gradient and occlusion map of its top candidate
         s.select_candidate(int(s.top(1)[0]))
         s.panels["why"].explain()
@@ -111,7 +133,7 @@ def main(out: Path, only: set[str] | None = None) -> None:
             for tab in SHOTS:
                 if only and tab not in only:
                     continue
-                for w, h in SIZES[:1] if tab in ("GM2", "Shadow") else SIZES:
+                for w, h in SIZES[:1] if tab in ("GM2", "Shadow", "Library") else SIZES:
                     page = browser.new_page(viewport={"width": w, "height": h})
                     page.set_default_timeout(180_000)
                     before = set(app.sessions)

@@ -161,3 +161,63 @@ def test_a_bad_hand_spec_is_refused_when_the_app_starts(tmp_path):
     demo_data_or_skip()
     with pytest.raises(HandError, match="no spec.toml at that path"):
         App(DEMO_DATA, None, "browse", serve=False, hand_specs=[tmp_path / "nope"])
+
+
+def test_teach_on_a_library_object_not_in_the_store(app):
+    """The shipped power demonstration's grasp typed on the library can (can_000-0 is in no
+    store here): drawn in place of the open scene's object, tested, saved with its scene."""
+    from ddg.gm.demos import demonstration_path
+
+    s = app.session_for_test()
+    t = s.panels["teach"]
+    s.open_scene(TRAIN_SCENE)
+    t.gui_lib.value = "can_000-0"
+    t.use_library()
+    sub = t.subject()
+    assert sub.source == "library" and sub.scene.scene_id == "can_000-0"
+    assert t.obj_node is not None and not s.panels["scene"].nodes["mesh"].visible
+    assert "library scene `can_000-0`" in t.gui_object.content
+    g = Demonstration.load(demonstration_path("power")).waypoints[-1]
+    t.set_grasp(g)
+    out = t.test()
+    assert t.tested["subject"] is sub and s.panels["replay"].trial_object[0] is sub
+    print(f"the shipped power grasp, authored on can_000-0: {out}")
+    if "success" in out:
+        t.gui_name.value = "can_power"
+        t.save()
+        assert Demonstration.load(t.demo_dir() / "can_power.npz").object_id == "can_000"
+    t.gui_lib.value = "nope_000-0"
+    with pytest.raises(Exception, match="nope"):
+        t.use_library()
+    s.open_scene(TRAIN_SCENE)  # a scene opened from Browse: its object again
+    assert t.obj is None and t.subject().source == "scene" and t.obj_node is None
+
+
+def test_teach_on_an_uploaded_mesh_and_propose_on_it(app, tmp_path):
+    """A cylinder uploaded as STL stands at the origin; a bad file is one error naming it; a GM
+    proposes on one rendered view of it and its top proposal's trial runs on the upload."""
+    import trimesh
+
+    from ddg.gm._pretrained import default_gm1
+
+    s = app.session_for_test()
+    t = s.panels["teach"]
+    s.open_scene(TRAIN_SCENE)
+    with pytest.raises(Exception, match=r"'notes\.txt': expected a mesh"):
+        t.use_upload("notes.txt", b"hello")
+    with pytest.raises(Exception, match="uploaded file 'bad.stl'"):
+        t.use_upload("bad.stl", b"not an stl")
+    can = trimesh.creation.cylinder(radius=0.033, height=0.12)
+    can.apply_translation([0, 0, 0.06])
+    t.use_upload("../../my can.stl", can.export(file_type="stl"))
+    sub = t.subject()
+    assert sub.source == "upload" and (app.record_dir / "uploads" / "my_can.stl").is_file()
+    assert not (tmp_path.parent / "my can.stl").exists()
+    assert np.allclose(sub.mesh.bounds[:, 2], [0.0, 0.12], atol=2e-3)
+    t.gm = default_gm1(app.hand_name)  # as if learned: the upload is proposed on as any object
+    out = t.propose()
+    assert "a rendered view" in out and t.proposed is not None and t.proposal_cloud is not None
+    assert s.candidates.source != "taught GM1 live"  # an upload's proposals stay in Teach
+    result = t.simulate_proposal()
+    assert "proposal 1 on user_my_can-0" in result
+    print(f"GM1's top proposal on the uploaded cylinder: {t.sim_result}")

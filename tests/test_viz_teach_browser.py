@@ -46,7 +46,7 @@ def _learn_and_propose(page, s, t) -> None:
     wait_for(lambda: t.gm is not None and "learned" in t.gui_status.content, 180, "GM1")
     _open_scene(page, s, TEST_SCENE)
     page.get_by_role("tab", name="Teach").click()
-    page.get_by_role("button", name="Propose on the shown view").click()
+    page.get_by_role("button", name="Propose on the object").click()
     wait_for(lambda: "proposed" in t.gui_status.content, 180, "the proposals")
 
 

@@ -30,11 +30,7 @@ class Simulate:
 
         scene, obj = self.target.resolve()
         # One recipe for library scenes and user meshes alike, so --hand always applies.
-        target = ObjectRecipe.from_parts(
-            obj.convex_parts(), fixture_parts=list(obj.fixture_parts),
-            position=scene.position, quat_wxyz=scene.quat_wxyz, mass=scene.mass,
-            friction=scene.friction, scale=scene.scale, hand=self.hand,
-        )  # fmt: skip
+        target = ObjectRecipe.for_object(scene, obj, self.hand)
         results = simulate_from_file(
             target, self.grasps, workers=self.workers, progress=not self.json
         )

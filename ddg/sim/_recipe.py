@@ -81,6 +81,16 @@ class ObjectRecipe:
         )
 
     @classmethod
+    def for_object(cls, scene, obj, hand: str = "dlr2") -> ObjectRecipe:
+        """The recipe of object ``obj`` (an ObjectModel: its convex parts and any stand) placed,
+        weighed and scaled as ``scene`` says, with ``hand``: a library scene or a user's mesh."""
+        return cls.from_parts(
+            obj.convex_parts(), fixture_parts=list(obj.fixture_parts), position=scene.position,
+            quat_wxyz=scene.quat_wxyz, mass=scene.mass, friction=scene.friction,
+            scale=scene.scale, hand=hand,
+        )  # fmt: skip
+
+    @classmethod
     def from_mesh_file(cls, path: str | Path, **kwargs) -> ObjectRecipe:
         """A recipe from a mesh file (object frame: upright, base at z = 0, metres), decomposed
         into convex parts with ``ddg.objects.convex_parts`` (CoACD, cached)."""

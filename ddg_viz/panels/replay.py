@@ -127,6 +127,8 @@ class ReplayPanel(ReplayDrawing, ReplayJobs, Panel):
         self.rig: HandRig | None = None
         self.rig_hand = self.s.app.hand_name
         """The hand of the trial shown (the store's, or the Teach workspace's)."""
+        self.trial_object = None
+        """(key, object-frame mesh) of the trial's object when not the open scene's."""
         self.object_frame = None
         self._object_scene = None
         self._nodes: dict = {}
@@ -224,14 +226,18 @@ class ReplayPanel(ReplayDrawing, ReplayJobs, Panel):
         cause: str | None,
         waypoints=None,
         hand_name: str | None = None,
+        trial_object=None,
     ) -> None:
         """Replay a trial: ``recording`` (a TrialRecording) under ``title`` with its outcome and
         cause (the Tune panel shows a tuned grasp's trial here). A collided trial has no
         recording: pass its ``waypoints`` (W, 7 + D) to replay its table precheck instead.
         ``hand_name`` is the trial's hand when it is not the store's (the Teach workspace's);
         such a trial's hand–table contacts are not derived (the scene's model holds the store's
-        hand)."""
-        other = hand_name is not None and hand_name != self.s.app.hand_name
+        hand). ``trial_object`` is ``(key, mesh in the object frame)`` of an object that is not
+        the open scene's (a Teach library object or upload); its trial draws that mesh."""
+        other = (hand_name is not None and hand_name != self.s.app.hand_name) or (
+            trial_object is not None
+        )
         if recording is None or recording.n_frames == 0:
             if other:
                 self._token += 1
@@ -244,15 +250,16 @@ class ReplayPanel(ReplayDrawing, ReplayJobs, Panel):
                 return
             raise DdgError(f"{title}: the trial has no recording to replay (outcome {outcome})")
         self._set_trial(recording, title, outcome, cause, table=None, kinematic=False,
-                        hand_name=hand_name)  # fmt: skip
+                        hand_name=hand_name, trial_object=trial_object)  # fmt: skip
         if not other:
             self._table_bg()
 
     def _set_trial(
-        self, rec, title, outcome, cause, table, kinematic, hand_name: str | None = None
+        self, rec, title, outcome, cause, table, kinematic, hand_name=None, trial_object=None
     ) -> None:
         self.pause()
         self._token += 1
+        self.trial_object = trial_object
         hand_name = hand_name or self.s.app.hand_name
         if self.rig is not None and hand_name != self.rig_hand:
             self.rig.remove()
@@ -348,8 +355,12 @@ class ReplayPanel(ReplayDrawing, ReplayJobs, Panel):
                 opacity=float(self.gui_opacity.value),
             )
         self.rig.set_visible(bool(self.gui_hand.value))
-        mesh = self.s.bundle.object_mesh_local if self.s.bundle is not None else None
-        if self.object_frame is not None and self._object_scene is self.s.bundle:
+        if self.trial_object is not None:
+            key, mesh = self.trial_object
+        else:
+            key = self.s.bundle
+            mesh = key.object_mesh_local if key is not None else None
+        if self.object_frame is not None and self._object_scene is key:
             self.object_frame.visible = True
             return
         if self.object_frame is not None:
@@ -364,7 +375,7 @@ class ReplayPanel(ReplayDrawing, ReplayJobs, Panel):
                 color=(120, 140, 200),
                 **NO_SHADOWS,
             )
-            self._object_scene = self.s.bundle
+            self._object_scene = key
 
     # -- playback ----------------------------------------------------------------------------
 

@@ -1,20 +1,21 @@
-"""Teach: author a demonstration on the open scene's object, test it in simulation, save it,
-learn a grasp model from the saved ones and propose with it (issue #17; beyond the paper).
+"""Teach: author a demonstration on an object (the open scene's, any library scene's, or a mesh
+uploaded from the page: ``teach_object``), test it in simulation, save it, learn a grasp model
+from the saved ones and propose with it (issue #17; beyond the paper).
 
 The grasp is edited as one waypoint (wrist pose + joints) of the chosen hand (the store's, any
-other built-in one such as Shadow, or a spec given with ``ddg-viz --hand-spec PATH``): a
-transform gizmo at
-the wrist, the wrist's position and roll-pitch-yaw as numbers, a slider per joint (coupled joints
-follow their leader), the hand's open and closed presets, and the whole waypoint as text (27
-numbers for the built-in hand) to paste or copy. The read-out lists each link's signed distance
-to the object (negative: penetration). *Test* runs the paper's trial of the grasp's approach
-(``ddg.gm.demos.demo_waypoints``: a straight approach along the palm normal from the open
-pre-shape) and replays it in the Replay tab; only a tested, successful grasp can be *Saved*, as
-a demonstration file (``ddg.gm.demos.record_demonstration``) in ``<record dir>/demos/<hand>/``.
-*Learn* learns GM1 from every demonstration there (``ddg.gm.learn_gm``); *Propose* runs it on
-the shown view of whatever scene is open: each proposal can be shown on the hand and the shown
-one simulated (and replayed) with that hand; for the store's hand the proposals also become the
-candidates, so the EMs rank them and every tab sees them.
+other built-in one such as Shadow, or a spec given with ``ddg-viz --hand-spec PATH``): a transform
+gizmo at the wrist, the wrist's position and roll-pitch-yaw as numbers, a slider per joint (coupled
+joints follow their leader), the hand's open and closed presets, and the whole waypoint as text (27
+numbers for the built-in hand) to paste or copy. The read-out lists each link's signed distance to
+the object (negative: penetration). *Test* runs the paper's trial of the grasp's approach
+(``ddg.gm.demos.demo_waypoints``: a straight approach along the palm normal from the open pre-
+shape) and replays it in the Replay tab; only a tested, successful grasp can be *Saved*, as a
+demonstration file (``ddg.gm.demos.record_demonstration``) in ``<record dir>/demos/<hand>/``.
+*Learn* learns GM1 from every demonstration there (``ddg.gm.learn_gm``); *Propose* runs it on the
+shown view of the open scene, or on one rendered view of a library object or an uploaded mesh: each
+proposal can be shown on the hand and the shown one simulated (and replayed) with that hand; for
+the store's hand the proposals also become the candidates, so the EMs rank them and every tab sees
+them.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from ddg.gm import GRASP_TYPES
 from ddg_viz._hands import HandRig, hand
 from ddg_viz._scene_data import Candidates
 from ddg_viz.panels._base import Panel
+from ddg_viz.panels.teach_object import TeachObject, library_object, uploaded_object
 
 NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 TOUCH_M = 0.005
@@ -107,13 +109,23 @@ class TeachPanel(Panel):
         """What ``load_hand`` takes for the chosen hand: a built-in name or a spec path."""
         self.h = hand(self.hand_key)
         self.gui.add_markdown(
-            "Pose the hand on the open scene's object, **Test** it in simulation, **Save** a "
+            "Pose the hand on an object (the open scene's, or a library object or your mesh "
+            "under **Object**), **Test** it in simulation, **Save** a "
             "successful one as a demonstration, **Learn** a grasp model from the saved ones and "
             "**Propose** with it on any scene."
         )
         self.gui_hand = self.gui.add_dropdown(
             "Hand", tuple(self.s.app.teach_hands), initial_value=self.hand_key
         )
+        self.gui_object = self.gui.add_markdown("*Teaching on the open scene's object.*")
+        with self.gui.add_folder("Object", expand_by_default=False):
+            self.gui_lib = self.gui.add_text("Library scene id", "can_000-0")
+            self.gui_use_lib = self.gui.add_button("Use this library object")
+            self.gui_upload = self.gui.add_upload_button(
+                "Upload a mesh (OBJ, STL, PLY, GLB; metres, z up)",
+                hint="it stands on the table at the origin: 0.15 kg, friction 1.0",
+            )
+            self.gui_use_open = self.gui.add_button("Use the open scene's object")
         self.gui_start = self.gui.add_button("Start: open hand above the object")
         self.gui_type = self.gui.add_dropdown("Grasp type", GRASP_TYPES, initial_value="power")
         self.gui_name = self.gui.add_text("Name", "my_grasp")
@@ -130,7 +142,10 @@ class TeachPanel(Panel):
         self.gui_test = self.gui.add_button("Test in simulation", disabled=True)
         self.gui_save = self.gui.add_button("Save demonstration", disabled=True)
         self.gui_learn = self.gui.add_button("Learn GM1 from the saved demonstrations")
-        self.gui_propose = self.gui.add_button("Propose on the shown view", disabled=True)
+        self.gui_propose = self.gui.add_button(
+            "Propose on the object", disabled=True,
+            hint="the open scene's shown view, or one rendered view of a library object or mesh",
+        )  # fmt: skip
         self.gui_pick = self.gui.add_slider("Show proposal", 1, 2, 1, 1, disabled=True)
         self.gui_sim = self.gui.add_button("Simulate the shown proposal", disabled=True)
         self.gui_cancel = self.gui.add_button("Cancel", disabled=True)
@@ -143,6 +158,11 @@ class TeachPanel(Panel):
         self.rig: HandRig | None = None
         self.shown: int | None = None
         self._proposal_scene = None
+        self.obj: TeachObject | None = None
+        """The chosen library object or uploaded mesh (None: the open scene's object)."""
+        self.obj_node = None
+        self.proposal_cloud = None
+        self._open: tuple | None = None
         self.proposal_rig: HandRig | None = None
         self.sim_result: str | None = None
         self.gizmo = None
@@ -154,6 +174,14 @@ class TeachPanel(Panel):
         self.gui_hand.on_update(
             lambda _e: self._quiet or self.s.guard("Teach", self.set_hand, self.gui_hand.value)
         )
+        self.gui_use_lib.on_click(lambda _e: self.s.guard("Teach", self.use_library))
+        self.gui_use_open.on_click(lambda _e: self.s.guard("Teach", self.set_object, None))
+
+        @self.gui_upload.on_upload
+        def _(e) -> None:
+            f = e.target.value
+            self.s.guard("Teach", self.use_upload, f.name, f.content)
+
         self.gui_start.on_click(lambda _e: self.s.guard("Teach", self.start))
         self.gui_pos.on_update(lambda _e: self._quiet or self.s.guard("Teach", self._from_fields))
         self.gui_rpy.on_update(lambda _e: self._quiet or self.s.guard("Teach", self._from_fields))
@@ -212,33 +240,76 @@ class TeachPanel(Panel):
             f"hand **{self.h.name}**: {self.h.n_joints} joints, {len(self.h.links)} links; "
             f"demonstrations go to {self.demo_dir()}"
         )
-        if self.s.bundle is not None and self.s.bundle.object_mesh is not None:
+        if self.obj is not None or (self.s.bundle is not None
+                                    and self.s.bundle.object_mesh is not None):  # fmt: skip
             self.start()
 
-    def _target(self, b):
-        """The open scene's trial model with the chosen hand (cached per process)."""
-        from ddg.sim import model_for_scene
+    # -- the object --------------------------------------------------------------------------
 
-        return model_for_scene(b.scene, hand=self.hand_key)
+    def subject(self) -> TeachObject:
+        """What is taught on: the chosen library object or uploaded mesh, else the open scene's."""
+        if self.obj is not None:
+            return self.obj
+        b = self.s.bundle
+        if b is None or b.object_mesh is None:
+            raise DdgError(
+                "open a scene first (Browse), or choose a library object or upload a mesh (Object)"
+            )
+        if self._open is None or self._open[0] is not b:
+            self._open = (b, TeachObject(b.scene, None, b.object_mesh, "scene"))
+        return self._open[1]
+
+    def set_object(self, obj: TeachObject | None) -> None:
+        """Teach on ``obj`` (None: the open scene's object again): drawn in place of the open
+        scene's object and cloud, the grasp restarted above it."""
+        self._drop_object()
+        self.obj = obj
+        self.tested = None
+        self.gui_save.disabled = True
+        self.gui_sim.disabled = self.gui_pick.disabled = True
+        self._store_layers(obj is None)
+        if obj is not None:
+            self.obj_node = self.scene.add_mesh_simple(
+                "/teach/object", obj.mesh.vertices.astype(np.float32),
+                obj.mesh.faces.astype(np.uint32), color=(150, 155, 170),
+            )  # fmt: skip
+        self.gui_object.content = f"Teaching on {self.subject().label}."
+        self.start()
+
+    def _drop_object(self) -> None:
+        """Remove the chosen object's mesh and the cloud proposed on."""
+        for name in ("obj_node", "proposal_cloud"):
+            node = getattr(self, name)
+            if node is not None:
+                node.remove()
+                setattr(self, name, None)
+
+    def _store_layers(self, visible: bool) -> None:
+        """Show or hide the open scene's object and cloud (the Scene tab's nodes)."""
+        panel = self.s.panels.get("scene")
+        for key in ("mesh", "cloud"):
+            node = getattr(panel, "nodes", {}).get(key) if panel is not None else None
+            if node is not None:
+                node.visible = visible
+
+    def use_library(self) -> None:
+        self.set_object(library_object(self.gui_lib.value))
+
+    def use_upload(self, name: str, content: bytes) -> None:
+        self.set_object(uploaded_object(name, content, self.s.app.record_dir / "uploads"))
 
     # -- editing -----------------------------------------------------------------------------
 
-    def _mesh(self):
-        b = self.s.bundle
-        if b is None or b.object_mesh is None:
-            raise DdgError("open a scene first (Browse): the demonstration is on its object")
-        return b
-
     def start(self) -> None:
-        """Begin a grasp on the open scene's object from the open hand above it."""
-        b = self._mesh()
+        """Begin a grasp on the object from the open hand above it."""
+        mesh = self.subject().mesh
         gm = self.s.panels.get("gm")
         if gm is not None and gm.gui_show.value:  # the candidates would hide the taught hand
             gm.gui_show.value = False
             gm.on_rank()
         if self.proposal_rig is not None:
             self.proposal_rig.set_visible(False)
-        self.set_grasp(start_pose(self.h, b.object_mesh))
+        self.set_grasp(start_pose(self.h, mesh))
 
     def set_grasp(self, g: np.ndarray) -> None:
         """Show and read out grasp ``g`` (7 + D; joints clipped to limits, couplings applied)."""
@@ -317,9 +388,9 @@ class TeachPanel(Panel):
         """(L,) signed distance of each hand link to the object, m (negative: inside)."""
         from ddg.gm.demos import ObjectDistance, link_distances
 
-        b = self._mesh()
-        if self._dist_scene is not b:
-            self._dist, self._dist_scene = ObjectDistance(b.object_mesh), b
+        sub = self.subject()
+        if self._dist_scene is not sub:
+            self._dist, self._dist_scene = ObjectDistance(sub.mesh), sub
         return link_distances(self.h, self.grasp, self._dist)
 
     def contacts_md(self) -> str:
@@ -367,18 +438,15 @@ class TeachPanel(Panel):
 
         if self.grasp is None:
             raise DdgError("start a grasp first")
-        b = self._mesh()
+        sub = self.subject()
         w = demo_waypoints(self.h, self.grasp)
-        trial = simulate(self._target(b), w)
+        trial = simulate(sub.target(self.hand_key), w)
         if self._cancel.is_set():
             return None
         self.tested = {"grasp": self.grasp.copy(), "outcome": trial.outcome,
-                       "cause": trial.cause, "scene_id": b.scene_id}  # fmt: skip
+                       "cause": trial.cause, "subject": sub}  # fmt: skip
         self.gui_save.disabled = not trial.success
-        replay = self.s.panels.get("replay")
-        if replay is not None and trial.recording is not None and trial.recording.n_frames:
-            replay.show_trial(trial.recording, "taught grasp", trial.outcome, trial.cause, w,
-                              hand_name=self.hand_key)  # fmt: skip
+        self._replay(trial, "taught grasp", w, sub)
         cause = f" ({trial.cause})" if trial.cause else ""
         more = "; **Save** keeps it" if trial.success else "; only a success can be saved"
         return f"trial: **{trial.outcome}**{cause}{more}"
@@ -389,20 +457,20 @@ class TeachPanel(Panel):
     def save(self) -> str:
         """Write the tested, successful grasp as a demonstration (never overwriting a file)."""
         from ddg.gm.demos import demo_waypoints, record_demonstration
-        from ddg.objects import make_object
 
         t = self.tested
-        if t is None or t["outcome"] != "success" or not np.array_equal(t["grasp"], self.grasp):
+        sub = self.subject()
+        if (t is None or t["outcome"] != "success" or not np.array_equal(t["grasp"], self.grasp)
+                or t["subject"] is not sub):  # fmt: skip
             raise DdgError("test the grasp first: only a successful trial can be saved")
         name = self.gui_name.value.strip()
         if not NAME.match(name):
             raise ConfigError(
                 f"name {name!r}: use 1-64 letters, digits, '_' or '-' (it names the file)"
             )
-        b = self._mesh()
         w = demo_waypoints(self.h, self.grasp)
-        demo, _ = record_demonstration(b.scene, make_object(b.scene.object_id), w,
-                                       self.gui_type.value, self.hand_key, name=name)  # fmt: skip
+        demo, _ = record_demonstration(sub.scene, sub.model(), w, self.gui_type.value,
+                                       self.hand_key, name=name)  # fmt: skip
         folder = self.demo_dir()
         path = free_path(folder, name, ".npz")
         demo.save(path)
@@ -426,20 +494,36 @@ class TeachPanel(Panel):
         return f"learned GM1 from {len(demos)} demonstrations; wrote {path.name}"
 
     def propose(self) -> str:
-        """The learned GM's proposals on the shown view become the candidates."""
+        """The learned GM's proposals: on the shown view of the open scene (for the store's
+        hand they become the candidates), or on one rendered view of the chosen library object
+        or uploaded mesh (its cloud drawn)."""
         s = self.s
         if self.gm is None:
             raise DdgError("learn a grasp model first")
-        b, vid = s.bundle, s.view_id
-        if b is None or vid is None:
-            raise DdgError("open a scene first")
-        props = self.gm.propose(b.cloud(vid), b.view(vid).T_world_cam[:3, 3], rng=0, per_type=10)
+        sub = self.subject()
+        if sub.source == "scene":
+            b, vid = s.bundle, s.view_id
+            if vid is None:
+                raise DdgError(f"{b.scene_id} has no view to propose on")
+            cloud, eye, where = b.cloud(vid), b.view(vid).T_world_cam[:3, 3], f"view {vid}"
+        else:
+            from ddg.capture import capture_scene
+
+            cap = capture_scene(sub.scene, sub.model(), n_views=1)
+            if not cap.views:
+                raise DdgError(f"{sub.label}: the rendered view sees too little of the object")
+            v, vid = cap.views[0], 0
+            cloud, eye, where = v.cloud.points, v.view.position, "a rendered view"
+            self.proposal_cloud = self.scene.add_point_cloud(
+                "/teach/cloud", cloud.astype(np.float32), colors=(40, 170, 120), point_size=0.004
+            )
+        props = self.gm.propose(cloud, eye, rng=0, per_type=10)
         if self._cancel.is_set():
             return None
         m = len(props)
         if m == 0:
             self.proposed = None
-            return f"the taught GM1 found no grasp on {b.scene_id} view {vid}"
+            return f"the taught GM1 found no grasp on {sub.scene.scene_id} ({where})"
         cands = Candidates(
             waypoints=np.asarray(props.waypoints), grasp_type=np.asarray(props.grasp_type),
             likelihood=np.asarray(props.likelihood), gm_rank=np.asarray(props.rank),
@@ -447,23 +531,23 @@ class TeachPanel(Panel):
             view_id=np.full(m, vid), stored_em={}, source="taught GM1 live", proposals=props,
             proposing_view=int(vid),
         )  # fmt: skip
-        own = self.hand_key == s.app.hand_name
-        if own:  # the store's hand: every tab (EM ranking, Replay, Tune, Why) sees them
+        own = self.hand_key == s.app.hand_name and sub.source == "scene"
+        if own:  # the store's hand on a store scene: every tab (EMs, Replay, Tune, Why) sees them
             for key in ("replay", "tune", "compare", "why"):
                 p = s.panels.get(key)
                 if p is not None:
                     p.on_scene()
             s.set_candidates(cands)
         self.proposed = cands
-        self._proposal_scene = b
+        self._proposal_scene = sub
         with self.quiet():
             self.gui_pick.max = max(m, 2)
             self.gui_pick.value = 1
         self.gui_pick.disabled = m < 2
         self.gui_sim.disabled = False
         self.show_proposal(1)
-        where = "Scene tab" if own else f"shown on the {self.h.name} hand"
-        return f"the taught GM1 proposed {m} grasps on {b.scene_id} view {vid} ({where})"
+        shown = "Scene tab" if own else f"shown on the {self.h.name} hand"
+        return f"the taught GM1 proposed {m} grasps on {sub.scene.scene_id} {where} ({shown})"
 
     def show_proposal(self, k: int) -> None:
         """Pose the proposal hand at the final waypoint of the k-th proposal (1 = the GM's best)."""
@@ -492,25 +576,42 @@ class TeachPanel(Panel):
         """The paper's trial of the shown proposal with the chosen hand, replayed in Replay."""
         from ddg.sim import simulate
 
-        c, b = self.proposed, self.s.bundle
-        if c is None or getattr(self, "shown", None) is None:
+        c = self.proposed
+        if c is None or self.shown is None:
             raise DdgError("propose first")
-        if b is not self._proposal_scene:
-            raise DdgError("the proposals were made on another scene; propose again")
+        sub = self.subject()
+        if sub is not self._proposal_scene:
+            raise DdgError("the proposals were made on another object; propose again")
         w = c.waypoints[self.shown]
-        trial = simulate(self._target(b), w, grasp_type=int(c.grasp_type[self.shown]))
+        trial = simulate(sub.target(self.hand_key), w, grasp_type=int(c.grasp_type[self.shown]))
         if self._cancel.is_set():
             return None
         k = int(self.gui_pick.value)
         self.sim_result = trial.cause or trial.outcome
-        replay = self.s.panels.get("replay")
-        if replay is not None and (trial.recording is not None or trial.outcome == "collided"):
-            replay.show_trial(trial.recording, f"taught GM1 proposal {k}", trial.outcome,
-                              trial.cause, w, hand_name=self.hand_key)  # fmt: skip
+        self._replay(trial, f"taught GM1 proposal {k}", w, sub)
         cause = f" ({trial.cause})" if trial.cause else ""
-        return f"proposal {k} on {b.scene_id} with {self.h.name}: **{trial.outcome}**{cause}"
+        return (f"proposal {k} on {sub.scene.scene_id} with {self.h.name}: "
+                f"**{trial.outcome}**{cause}")  # fmt: skip
+
+    def _replay(self, trial, title: str, waypoints, sub: TeachObject) -> None:
+        """Show a Teach trial in Replay, with the chosen hand and the object it ran on."""
+        replay = self.s.panels.get("replay")
+        if replay is None:
+            return
+        rec = trial.recording
+        if (rec is None or rec.n_frames == 0) and trial.outcome != "collided":
+            return
+        obj = None if sub.source == "scene" else (sub, sub.mesh_local)
+        replay.show_trial(rec, title, trial.outcome, trial.cause, waypoints,
+                          hand_name=self.hand_key, trial_object=obj)  # fmt: skip
 
     def on_scene(self) -> None:
+        if self.obj is not None:  # a scene opened from Browse: teach on its object again
+            self.obj = None
+            self._drop_object()
+            self._store_layers(True)
+        if self.s.bundle is not None:
+            self.gui_object.content = f"Teaching on {self.subject().label}."
         self.tested = None
         self.gui_save.disabled = True
         if self.proposal_rig is not None:

@@ -75,11 +75,7 @@ def record_demonstration(
     pre = w[0, 7:].copy() if pregrasp is None else np.asarray(pregrasp, np.float64)
     if pre.shape != (h.n_joints,):
         raise ConfigError(f"pregrasp has shape {pre.shape}; expected ({h.n_joints},)")
-    target = ObjectRecipe.from_parts(
-        obj.convex_parts(), fixture_parts=list(obj.fixture_parts), position=scene.position,
-        quat_wxyz=scene.quat_wxyz, mass=scene.mass, friction=scene.friction, scale=scene.scale,
-        hand=hand,
-    )  # fmt: skip
+    target = ObjectRecipe.for_object(scene, obj, hand)
     result = simulate(target, w, grasp_type=GRASP_TYPES.index(grasp_type_name))
     if not result.success:
         raise DdgError(
