@@ -56,3 +56,23 @@ def test_explaining_without_an_em_ranker_says_which_to_pick(shipped_app):
         s.panels["why"].explain()
     s.guard("Explain", s.panels["why"].explain)
     assert s.notices and s.notices[-1].error
+
+
+def test_record_writes_the_why_tabs_saliency(shipped_app):
+    """The Record tab writes what Why shows: its arrows, joint bars, map and coloured cloud,
+    with the blueprint's saliency views; before Why ran, none of them."""
+    from test_record import _bar_scores, _rows
+
+    s = _session(shipped_app)
+    s.rerank("emg")
+    rec = s.panels["record"]
+    rec.gui_path.value = "before_why.rrd"
+    plain = rec.record()
+    assert not any("/why" in p for p in _rows(plain)[0])
+    r = s.panels["why"].explain()
+    assert "the Why tab's saliency" in rec.describe()
+    rec.gui_path.value = "why.rrd"
+    out = rec.record()
+    paths, _ = _rows(out)
+    assert {"/world/why/arrows", "/why/joints", "/why/occlusion", "/world/why/cloud"} <= paths
+    assert np.allclose(_bar_scores(out, "/why/joints"), r["saliency"].d_joints * 0.1, atol=1e-6)

@@ -42,7 +42,7 @@ from ddg.record._scene import (
     log_scene,
     mesh3d,
 )
-from ddg.record._screen import ShownTrial, ShownTuning, entity_name, record_arrays
+from ddg.record._screen import ShownTrial, ShownTuning, ShownWhy, entity_name, record_arrays
 from ddg.record._store import APPLICATION_ID, GraspSelection, RecordSummary, record_scene
 from ddg.record._style import rank_name, view_name
 from ddg.record._trial import (
@@ -67,6 +67,7 @@ __all__ = [
     "LayoutContext",
     "RecordSummary",
     "ShownTrial",
+    "ShownWhy",
     "ShownTuning",
     "build_blueprint",
     "crop_pinhole",

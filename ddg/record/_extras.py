@@ -132,7 +132,6 @@ def log_why(rec: rr.RecordingStream, hand, arrays: dict, k: int, traj_world: np.
     coloured by it (``world/why/cloud``). Returns the saliency and the map."""
     from ddg.data import to_frame
     from ddg.em import grasp_saliency, occlusion_map
-    from ddg.record._style import diverging_rgb
 
     ranker = load_ranker(checkpoint, hand.name, flag="--why-em")
     view = arrays["views"][k]
@@ -145,7 +144,18 @@ def log_why(rec: rr.RecordingStream, hand, arrays: dict, k: int, traj_world: np.
     else:
         sal = grasp_saliency(ranker.objective(view_in), w_cam, grasp_type, ranker.config.n_types)
     occ = occlusion_map(ranker, view_in, w_cam, grasp_type)
-    world = sal.in_world(T)
+    log_saliency(rec, sal, occ, T, view_in.cloud_world)
+    return {"saliency": sal, "occlusion": occ}
+
+
+def log_saliency(rec: rr.RecordingStream, sal, occ, T_world_cam: np.ndarray,
+                 cloud_world: np.ndarray | None = None) -> None:  # fmt: skip
+    """Log a computed saliency ``sal`` (camera frame of ``T_world_cam``) and occlusion map
+    ``occ`` (None: none computed) at the entities :func:`log_why` names; ``cloud_world`` is the
+    cloud an EM-G map colours."""
+    from ddg.record._style import diverging_rgb
+
+    world = sal.in_world(np.asarray(T_world_cam, np.float64))
     vecs = [g / max(float(np.linalg.norm(g)), 1e-12) * WHY_ARROW_M
             for g in (world.d_translation, world.d_rotation)]  # fmt: skip
     rec.log("world/why/arrows", rr.Arrows3D(
@@ -155,10 +165,11 @@ def log_why(rec: rr.RecordingStream, hand, arrays: dict, k: int, traj_world: np.
                 f"turn: Δp {np.linalg.norm(sal.d_rotation) * 0.1:+.4f} per 0.1 rad"],
     ), static=True)  # fmt: skip
     rec.log("why/joints", rr.BarChart(sal.d_joints * 0.1), static=True)
+    if occ is None:
+        return
     scale = float(np.nanmax(np.abs(occ.drop))) if np.isfinite(occ.drop).any() else 1.0
     rec.log("why/occlusion", rr.Image(diverging_rgb(occ.drop, scale)), static=True)
     vals = occ.point_values()
-    if vals is not None:
-        rec.log("world/why/cloud", rr.Points3D(view_in.cloud_world,
+    if vals is not None and cloud_world is not None:
+        rec.log("world/why/cloud", rr.Points3D(cloud_world,
                 colors=diverging_rgb(vals, scale), radii=0.002), static=True)  # fmt: skip
-    return {"saliency": sal, "occlusion": occ}

@@ -23,6 +23,7 @@ import rerun as rr
 
 from ddg.errors import ConfigError
 from ddg.record._blueprint import LayoutContext, build_blueprint, drop_empty_views, load_layout
+from ddg.record._extras import log_saliency
 from ddg.record._files import writing_rrd
 from ddg.record._ranking import log_ranking
 from ddg.record._scene import log_candidates, log_scene, scene_framing
@@ -30,7 +31,7 @@ from ddg.record._store import APPLICATION_ID, RecordSummary
 from ddg.record._style import view_name
 from ddg.record._trial import log_trial, log_tuning
 
-__all__ = ["ShownTrial", "ShownTuning", "entity_name", "record_arrays"]
+__all__ = ["ShownTrial", "ShownTuning", "ShownWhy", "entity_name", "record_arrays"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +54,18 @@ class ShownTuning:
     result: object
     T_world_cam: np.ndarray
     """(4, 4) the camera frame of the result's waypoints."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ShownWhy:
+    """An EM's saliency a viewer shows: ``ddg.em.grasp_saliency``'s result (camera frame of
+    ``T_world_cam``), its occlusion map (None when not computed) and, for EM-G, the cloud the
+    map colours (world frame)."""
+
+    saliency: object
+    occlusion: object | None
+    T_world_cam: np.ndarray
+    cloud_world: np.ndarray | None = None
 
 
 def entity_name(text: str) -> str:
@@ -80,6 +93,7 @@ def record_arrays(
     ranking_outcomes: Sequence[str | None] | None = None,
     tunings: Sequence[ShownTuning] = (),
     trials: Sequence[ShownTrial] = (),
+    why: ShownWhy | None = None,
     layout: str | os.PathLike | dict | None = None,
     recording_id: str | None = None,
 ) -> RecordSummary:
@@ -98,6 +112,8 @@ def record_arrays(
         tunings: tuning runs, each logged on the ``iteration`` timeline.
         trials: shown trials, each at ``world/trials/<name>`` on ``sim_time``; the blueprint's
             trial view shows the first.
+        why: an EM's saliency of one shown candidate (the viewer's Why tab), logged as
+            :func:`ddg.record.log_why` does, with the blueprint's two saliency views.
         layout: a layout file or dict (default ``layouts/rerun_scene.toml``).
     """
     out = Path(out)
@@ -118,7 +134,7 @@ def record_arrays(
     lay = copy.deepcopy(layout) if isinstance(layout, dict) else load_layout(layout)
     if trials and "trial" in lay["view"]:
         lay["view"]["trial"]["title"] = f"Trial: {trials[0].title}"
-    lay = drop_empty_views(lay, tuning=bool(tunings), trials=bool(trials))
+    lay = drop_empty_views(lay, tuning=bool(tunings), trials=bool(trials), why=why is not None)
     eye, look, crop = scene_framing(object_mesh, T_world_object, views, clouds, view_id)
     ctx = LayoutContext(
         trial=f"world/trials/{trials[0].name}" if trials else LayoutContext.trial,
@@ -149,5 +165,7 @@ def record_arrays(
         for t in trials:
             log_trial(rec, hand, t.recording, f"world/trials/{t.name}", object_mesh=object_mesh,
                       outcome=t.outcome, cause=t.cause)  # fmt: skip
+        if why is not None:
+            log_saliency(rec, why.saliency, why.occlusion, why.T_world_cam, why.cloud_world)
     return RecordSummary(out, scene_id, ranker, len(s), len(trials), len(views), lay["name"],
                          out.stat().st_size, n_tunings=len(tunings))  # fmt: skip

@@ -1,7 +1,8 @@
 """Record: write a .rrd of what this page shows — the scene and the shown view, the shown
 candidates in the current ranking (scorer, score, GM and EM rank), the tuning iterates when a
-tuning ran, the trial the Replay tab holds — through ``ddg.record.record_arrays``, laid out by the
-rerun blueprint in ``layouts/``.
+tuning ran, the trial the Replay tab holds (the store's hand on the open scene), the Why tab's
+saliency when computed — through ``ddg.record.record_arrays``, laid out by the rerun blueprint
+in ``layouts/``.
 
 Design choices: files go to one folder (the App's ``record_dir``, else ``recordings/`` under the
 server's working directory), named by a bare ``.rrd`` name typed in the page (never a path);
@@ -92,6 +93,8 @@ class RecordPanel(Panel):
             trial = self._replayed()
             if trial is not None:
                 parts.append(f"the replayed trial ({trial.title})")
+            if self._why() is not None:
+                parts.append("the Why tab's saliency")
             text = "Will record: " + " · ".join(parts)
         self.gui_contents.content = text
         return text
@@ -105,6 +108,11 @@ class RecordPanel(Panel):
         replay = self.s.panels.get("replay")
         rec = getattr(replay, "recording", None)
         if rec is None or getattr(rec, "n_frames", 0) == 0:
+            return None
+        if (
+            getattr(replay, "rig_hand", self.s.app.hand_name) != self.s.app.hand_name
+            or getattr(replay, "trial_object", None) is not None
+        ):  # a Teach trial of another hand or object: not this scene's recording
             return None
         title = getattr(replay, "title", "")
         if title:  # a Replay panel that says what it shows (a stored, re-run or tuned trial)
@@ -121,6 +129,18 @@ class RecordPanel(Panel):
         gid = int(c.grasp_id[int(i)])
         name = f"grasp {gid}" if gid >= 0 else f"candidate {int(i)}"
         return ShownTrial(rec, f"{how}{name}", outcome, cause)
+
+    def _why(self):
+        """The Why tab's saliency of a shown candidate as a ``ddg.record.ShownWhy`` (or None)."""
+        from ddg.record import ShownWhy
+
+        why, b = self.s.panels.get("why"), self.s.bundle
+        r = getattr(why, "result", None)
+        if r is None or b is None:
+            return None
+        occ, v = r["occlusion"], r["view_id"]
+        cloud = b.cloud(v) if occ is not None and occ.point_values() is not None else None
+        return ShownWhy(r["saliency"], occ, b.view(v).T_world_cam, cloud)
 
     def _arrays(self) -> dict:
         """Keyword arguments of ``ddg.record.record_arrays`` for what the page shows."""
@@ -177,6 +197,7 @@ class RecordPanel(Panel):
             "ranking_outcomes": [c.outcome[i] for i in full],
             "tunings": tunings,
             "trials": trials,
+            "why": self._why(),
         }
 
     def record(self) -> Path:
