@@ -142,3 +142,33 @@ def test_contact_grasp_carries_the_wrist_back_to_the_objects_start():
     assert np.allclose(g[:3], [0.08, 0, 0.1]) and np.allclose(g[3:7], eye)
     assert np.allclose(g[7:], [0.3, 0.4])
     assert np.array_equal(contact_grasp(None, np.ones(9)), np.ones(9))
+
+
+def test_a_hand_given_by_its_spec_path_records_learns_and_proposes(tmp_path, capsys):
+    """docs/new_hand.md's path for any MJCF hand, on the command line: a spec.toml of one's own
+    (here the built-in hand's MJCF under another name) is named by its path in demo-record,
+    learn-gm and propose."""
+    from ddg.hands import builtin_hands
+
+    src = builtin_hands()["dlr2"]
+    hand_dir = tmp_path / "myhand"
+    hand_dir.mkdir()
+    shutil.copy(src.parent / "dlr2.xml", hand_dir / "dlr2.xml")
+    spec = hand_dir / "spec.toml"
+    spec.write_text(src.read_text().replace('name = "dlr2"', 'name = "myhand"'))
+    _, wp = _waypoints_file(tmp_path, "power")
+    demo = tmp_path / "demos" / "power.npz"
+    assert main(["demo-record", "--scene", "can_000-0", "--hand", str(spec), "--waypoints",
+                 str(wp), "--grasp-type", "power", "--out", str(demo)]) == 0  # fmt: skip
+    assert Demonstration.load(demo).hand == "myhand"
+    gm = tmp_path / "myhand_gm1.npz"
+    argv = ["learn-gm", "--demos", str(demo.parent), "--hand", str(hand_dir), "--out", str(gm)]
+    assert main(argv) == 0
+    capsys.readouterr()
+    argv = ["propose", "--scene", "mug_021-0", "--hand", str(spec), "--gm", str(gm),
+            "--out", str(tmp_path / "p.npz"), "--json"]  # fmt: skip
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["proposals"]
+    assert main(["propose", "--scene", "mug_021-0", "--hand", "dlr2", "--gm", str(gm),
+                 "--out", str(tmp_path / "q.npz")]) == 2  # fmt: skip
+    assert "learned for hand 'myhand'" in capsys.readouterr().err

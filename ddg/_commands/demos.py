@@ -80,7 +80,10 @@ class LearnGm:
         from ddg.gm._learn import learn_gm, load_demo_dir
 
         check_suffix(self.out, (".npz",), "a generative model .npz")
-        demos = load_demo_dir(self.demos, self.hand)
+        from ddg.hands import load_hand
+
+        hand = load_hand(self.hand).name if self.hand else None  # a spec path: by its name after
+        demos = load_demo_dir(self.demos, hand)
         gm = learn_gm(demos, self.gm)
         self.out.parent.mkdir(parents=True, exist_ok=True)
         gm.save(self.out)

@@ -49,8 +49,11 @@ class Propose:
         if self.gm in GM_KINDS:
             gm = default_gm(self.gm, self.hand)
         else:
+            from ddg.hands import load_hand
+
+            name = load_hand(self.hand).name  # a spec path: its hand, then known by its name
             gm = load_gm(self.gm)
-            if gm.hand.name != self.hand:
+            if gm.hand.name != name:
                 raise ConfigError(f"--gm {self.gm} was learned for hand {gm.hand.name!r}, not "
                                   f"--hand {self.hand!r}")  # fmt: skip
         is_gm2 = type(gm).__name__ == "GM2"
