@@ -1,0 +1,91 @@
+"""Candidate trial settings against today's, on the GM1 reference set: speed and outcome agreement.
+
+Issue #16 asks for cheaper trials at the same outcomes (agreement >= 98 % on >= 500 GM1 grasps).
+Each grasp of the reference set (``gm1_reference.py``) runs under today's ``TrialConfig`` and
+under each candidate, one after the other on the same compiled model per timestep, so all see
+the same machine load. Printed per setting: trials per CPU-second, the ratio to today's measured
+in the same run, physics steps per trial, CPU-us per step, the outcome agreement (success /
+failure / collided) with today's, and the successes.
+
+The candidates are MuJoCo solver and timestep settings a trial could take without changing the
+paper's protocol (lift 1 m, hold 2 s, the control rate kept near 100 Hz): a looser solver
+tolerance, fewer Newton iterations, a 2.5 ms step (with a shorter rest exit of the hold), a 3 ms
+step. None is adopted by default; this script is the record of why (see the issue's note).
+
+Run: ``.venv/bin/python benchmarks/sim_settings.py [--limit N]`` (about 3 CPU-minutes at 482).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections import Counter
+
+import numpy as np
+from gm1_reference import reference_set
+
+from ddg.scene import scene_from_id
+from ddg.sim import TrialConfig, model_for_scene, simulate
+
+GOAL_AGREEMENT = 0.98
+CANDIDATES = {
+    "tolerance 1e-6": ({"tolerance": 1e-6}, TrialConfig()),
+    "20 iterations": ({"iterations": 20, "ls_iterations": 10}, TrialConfig()),
+    "2.5 ms, rest exit 0.3 s": (
+        {},
+        TrialConfig(timestep=0.0025, control_every=4, hold_min_duration=0.3, rest_window=0.2),
+    ),
+    "3 ms": ({}, TrialConfig(timestep=0.003, control_every=3)),
+}
+"""Name → (MuJoCo option overrides, trial settings)."""
+
+
+def _kind(cause: str) -> str:
+    return {"success": "success", "collided_table": "collided"}.get(cause, "failure")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--limit", type=int, default=None, help="every k-th grasp, about N of them")
+    args = ap.parse_args()
+    ref = reference_set()
+    n_all = len(ref["scene"])
+    stride = 1 if args.limit is None else max(1, n_all // args.limit)
+    idx = list(range(0, n_all, stride))[: args.limit]
+    scenes = {s: scene_from_id(s) for s in dict.fromkeys(ref["scene"][idx].tolist())}
+    settings = {"today": ({}, TrialConfig()), **CANDIDATES}
+    cpu, steps = Counter(), Counter()
+    causes: dict[str, list[str]] = {k: [] for k in settings}
+    for i in idx:
+        scene = scenes[str(ref["scene"][i])]
+        for name, (opts, cfg) in settings.items():
+            sm = model_for_scene(scene, config=cfg)
+            saved = {k: getattr(sm.model.opt, k) for k in opts}
+            for k, v in opts.items():
+                setattr(sm.model.opt, k, v)
+            try:
+                t = time.process_time()
+                r = simulate(sm, ref["waypoints"][i], cfg)
+                cpu[name] += time.process_time() - t
+            finally:
+                for k, v in saved.items():
+                    setattr(sm.model.opt, k, v)
+            steps[name] += r.n_steps
+            causes[name].append(r.cause or r.outcome)
+    n = len(idx)
+    base = n / cpu["today"]
+    print(f"GM1 reference set: {n} grasps of {len(scenes)} test scenes")
+    for name in settings:
+        rate = n / cpu[name]
+        pairs = zip(causes[name], causes["today"], strict=True)
+        agree = np.mean([_kind(a) == _kind(b) for a, b in pairs])
+        ok = "" if name == "today" else ("  ok" if agree >= GOAL_AGREEMENT else "  below goal")
+        print(
+            f"  {name:24s} {rate:5.2f} trials/core-s ({rate / base:4.2f}x), "
+            f"{steps[name] / n:4.0f} steps/trial, {cpu[name] / steps[name] * 1e6:5.1f} us/step, "
+            f"agreement {agree:.3f}{ok}, successes {causes[name].count('success')}"
+        )
+
+
+if __name__ == "__main__":
+    main()
