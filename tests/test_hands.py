@@ -266,8 +266,11 @@ def test_attached_hand_follows_its_mocap_target():
 def test_a_hand_loaded_from_its_path_is_then_known_by_name(tmp_path):
     """What records only a hand's name (a demonstration, a learned GM) finds a spec-path hand
     once it was loaded; before that, the name is unknown."""
-    path = write_spec(tmp_path, lambda t: t.replace('name = "dlr2"', 'name = "myhand"'))
-    with pytest.raises(HandError, match="unknown hand 'myhand'"):
-        load_hand("myhand")
+    import uuid
+
+    name = f"hand_{uuid.uuid4().hex[:8]}"  # a name no other test of this process has loaded
+    path = write_spec(tmp_path, lambda t: t.replace('name = "dlr2"', f'name = "{name}"'))
+    with pytest.raises(HandError, match=f"unknown hand '{name}'"):
+        load_hand(name)
     h = load_hand(path)
-    assert h.name == "myhand" and load_hand("myhand") is h
+    assert h.name == name and load_hand(name) is h
