@@ -215,12 +215,13 @@ class Session:
             self.frame_camera()
             self.show_selection()
 
-    def frame_camera(self) -> None:
+    def frame_camera(self, extent: tuple | None = None) -> None:
         """Point this page's camera at the object from the layout's viewing direction, so the
         object fills about half of the canvas left of the docked panel (the panel floats over
-        the canvas's right side; a narrow window gets a narrower panel)."""
+        the canvas's right side; a narrow window gets a narrower panel). ``extent`` (centre,
+        radius) frames another object instead (the Teach workspace's library object)."""
         cam = getattr(self.api, "camera", None)
-        if cam is None or self.bundle is None:
+        if cam is None or (self.bundle is None and extent is None):
             return
         if cam.update_timestamp == 0.0:  # the page has not reported its camera yet: a camera
             if not getattr(self, "_frame_pending", False):  # set now would be overwritten
@@ -229,7 +230,7 @@ class Session:
                 def first(_cam) -> None:
                     if self._frame_pending:
                         self._frame_pending = False
-                        self.guard("Camera", self.frame_camera)
+                        self.guard("Camera", self.frame_camera, extent)
 
                 cam.on_update(first)
             return
@@ -243,7 +244,7 @@ class Session:
             self.api.gui.main_panel.set_width(panel)
         except AttributeError:
             pass
-        centre, radius = self.bundle.object_extent()
+        centre, radius = extent if extent is not None else self.bundle.object_extent()
         visible = max(width - panel - 20, width * 0.3) / width  # canvas share left of panel
         tan_v = np.tan(fov / 2)
         tan_h = tan_v * aspect

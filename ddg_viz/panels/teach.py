@@ -255,6 +255,10 @@ class TeachPanel(TeachSteps, Panel):
                 "/teach/object", obj.mesh.vertices.astype(np.float32),
                 obj.mesh.faces.astype(np.uint32), color=(150, 155, 170),
             )  # fmt: skip
+            lo, hi = obj.mesh.bounds
+            self.s.frame_camera(((lo + hi) / 2, float(np.linalg.norm(hi - lo)) / 2))
+        else:
+            self.s.frame_camera()
         self.gui_object.content = f"Teaching on {self.subject().label}."
         self.start()
 
