@@ -6,7 +6,10 @@ views, clouds, GM1 grasps, outcomes and trial recordings, so a row pick can repl
 exactly as ``bench_store.py`` makes them (trajectories, no views), then ``compact``-ed: one
 real store of about 2.4M grasps whose index is what a paper-scale store's index looks like.
 
-Timed in the browser (a real page, its websocket, its DOM):
+Timed in the browser (a real page, its websocket, its DOM), from the moment the page receives
+the press on the option (its ``pointerdown``) — what a user waits. Playwright's ``click()`` first
+waits for the option to hold still over two animation frames, about a second on a page that
+replays in software WebGL; that figure is printed too, from the ``click()`` call:
 
 (a) a filter change (the Outcome dropdown picked) until the table's new totals are on screen —
     target ≤ 1 s; baseline: the same page + totals queries run bare in DuckDB in this process;
@@ -73,14 +76,40 @@ def wait_for(cond, timeout: float = 30.0, what: str = "condition") -> None:
         time.sleep(0.005)
 
 
-def pick(page, label: str, option: str) -> float:
-    """Open a dropdown, then time from the option's click (returns its perf_counter)."""
-    page.get_by_label(label, exact=True).click()
-    opt = page.get_by_role("option", name=option, exact=True).first
-    opt.wait_for()
-    t = time.perf_counter()
-    opt.click()
-    return t
+INPUT_CLOCK = (
+    "document.addEventListener('pointerdown', () => { window.__ddgDown = Date.now(); }, true)"
+)
+"""Init script: the page notes the wall-clock time (ms) of each pointer press as it receives it."""
+
+
+class Pick:
+    """One timed option pick. The user's wait starts when the page receives the press
+    (``pointerdown``, read from the page). Playwright's ``click()`` first waits until the option
+    is stable across two animation frames, which on a replaying software-WebGL page (8–10 frames
+    a second) takes about a second before the press is dispatched: ``call_s`` keeps that figure
+    too, from the ``click()`` call."""
+
+    def __init__(self, page, label: str, option: str) -> None:
+        self.page = page
+        page.get_by_label(label, exact=True).click()
+        opt = page.get_by_role("option", name=option, exact=True).first
+        opt.wait_for()
+        page.evaluate("() => { window.__ddgDown = null; }")
+        self.t_call = time.perf_counter()
+        opt.click()
+
+    def done(self) -> tuple[float, float]:
+        """(s since the page received the press, s since the click() call), taken now."""
+        wall, t = time.time(), time.perf_counter()
+        down = self.page.evaluate("() => window.__ddgDown")
+        if down is None:
+            raise AssertionError("the page recorded no pointerdown for the pick")
+        return wall - down / 1000.0, t - self.t_call
+
+
+def pick(page, label: str, option: str) -> Pick:
+    """Open a dropdown and click one of its options (timed: :class:`Pick`)."""
+    return Pick(page, label, option)
 
 
 def text_input(page, label: str):
@@ -88,13 +117,22 @@ def text_input(page, label: str):
     return page.locator(f'xpath=//label[normalize-space()="{label}"]/../../..//input').first
 
 
-def report(name: str, times: list[float], goal: float, base: float, base_name: str) -> None:
+def report(
+    name: str, timed: list[tuple[float, float]], goal: float, base: float, base_name: str
+) -> None:
+    times = [a for a, _ in timed]
     t = statistics.median(times)
     ok = "ok" if max(times) <= goal else "OVER"
     print(
         f"{name:<44} median {t * 1000:7.0f} ms  max {max(times) * 1000:7.0f} ms  "
         f"goal ≤ {goal * 1000:4.0f} ms [{ok}]  baseline ({base_name}) {base * 1000:7.1f} ms  "
         f"→ {t / base:6.1f}× the baseline",
+        flush=True,
+    )
+    calls = [b for _, b in timed]
+    print(
+        f"    from Playwright's click() call (its stability wait included): median "
+        f"{statistics.median(calls) * 1000:.0f} ms, max {max(calls) * 1000:.0f} ms",
         flush=True,
     )
 
@@ -172,6 +210,7 @@ def main() -> None:
         with sync_playwright() as p:
             b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
             page = b.new_page(viewport={"width": 1440, "height": 900})
+            page.add_init_script(INPUT_CLOCK)
             before = set(app.sessions)
             page.goto(f"http://127.0.0.1:{app.server.get_port()}")
             page.get_by_role("tab", name="Browse").click(timeout=60_000)
@@ -185,10 +224,10 @@ def main() -> None:
             for _ in range(args.repeat):
                 for v in ("failure", "success", "collided"):
                     summary, gid = expect[v]
-                    t0 = pick(page, "Outcome", v)
+                    picked = pick(page, "Outcome", v)
                     page.locator(f'tr[title="grasp {gid}"]').first.wait_for(timeout=30_000)
                     page.get_by_text(summary).first.wait_for(timeout=30_000)
-                    times.append(time.perf_counter() - t0)
+                    times.append(picked.done())
                     query.append(br.last_query_s)
             report("(a) filter → first table page on screen", times, 1.0, base_a, "bare DuckDB")
             print(
@@ -216,7 +255,7 @@ def main() -> None:
             for label in order[:12]:
                 gid = br.row_ids[label]
                 sid = label.split(" · ")[0].split(". ")[1]
-                t0 = pick(page, "Row", label)
+                picked = pick(page, "Row", label)
                 wait_for(
                     lambda g=gid: (
                         s.selected_grasp_id() == g and replay.playing and replay.frame > 0
@@ -227,7 +266,7 @@ def main() -> None:
                 # on screen: the header names the grasp and the canvas drew a frame since
                 page.get_by_text(f"grasp {gid},").first.wait_for(timeout=60_000)
                 page.evaluate(ONE_FRAME)
-                (same if sid == open_sid else other).append(time.perf_counter() - t0)
+                (same if sid == open_sid else other).append(picked.done())
                 open_sid = sid
             base = "grasp_arrays"
             report("(b) row pick → replay playing, another scene", other, 2.0, base_b, base)
