@@ -24,12 +24,12 @@ class GM2Params:
     sketch_kernels: int = 32
     """Kernels per contact model in the divergence's Monte Carlo sketch (ours: the divergence's
     standard error ~1/√32 of its spread; clustering 60 models per link takes ~0.1 s)."""
-    transfer_sketch_kernels: int = 8
-    """Sketch size when the divergence weights query kernels at transfer (ours: a proposal's
-    transfers then take about as long as GM1's)."""
-    query_kernels: int = 2500
+    transfer_sketch_kernels: int = 4
+    """Sketch size when the divergence weights query kernels at transfer (ours; was 8: chosen
+    with ``query_kernels`` and ``survivors_per_grasp`` on 100 val cases, see the last one)."""
+    query_kernels: int = 1500
     """Kernels K_Q per query density (GM1: 5000; ours: the divergence weighting concentrates
-    the mass, and GM2 has a density per prototype)."""
+    the mass, and GM2 has a density per prototype; was 2500, see ``survivors_per_grasp``)."""
     sigma_normal: float = 0.3
     """Normal-angle bandwidth of the kernel distance, rad (ours: ~17°, about the spread of the
     simulated views' normals at a 15 mm feature radius)."""
@@ -44,8 +44,15 @@ class GM2Params:
     candidates_per_type: int = 240
     """Initial candidates per grasp type, shared by its view models (ours: GM1's 200 per
     demonstration and a fifth more; the search's cost then stays near GM1's)."""
-    survivors_per_grasp: float = 2.0
-    """Search survivors per kept grasp, re-scored with the divergence before the cut (ours)."""
+    survivors_per_grasp: float = 1.0
+    """Search survivors per kept grasp, re-scored with the divergence before the cut (ours).
+
+    Was 2.0, with ``transfer_sketch_kernels`` 8 and ``query_kernels`` 2500: a full proposal
+    then took 7.4 s on one core, against the 5 s asked. The three were chosen together on 100
+    val cases (``scripts/gm2_budget.py``; rule fixed before the run: the fastest setting whose
+    top-grasp successes are at least the old ones' minus 2): old 62/100 at 7.4 CPU-s,
+    survivors 1 + sketch 4 57/100 at 4.8 s, these 69/100 at 4.1 s (McNemar p = 0.23 against
+    the old)."""
 
     def __post_init__(self) -> None:
         for f in ("view_min_contact_points", "view_min_contacts", "sketch_kernels",

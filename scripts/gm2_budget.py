@@ -1,0 +1,164 @@
+"""GM2's proposal budget, chosen on validation cases only: the old settings against cheaper ones.
+
+GM2's full proposal (10 grasp types × 50 grasps) took 7.6 s on one core against the issue's 5 s.
+Its cost is the search (every candidate's energy per step: the query densities' tree search, FK,
+the penetration points) and the transfers (the contact divergence of each query kernel). The
+settings below trade search width and density resolution for time; none is the paper's (its GM2
+section gives no budget), all are ours (``GM2Params``).
+
+Rule, fixed before any result was seen: on the same val cases (val objects only; the case's view
+chosen as ``ddg eval-gea --split val`` chooses it), with the same seeds, each setting's top-ranked
+grasp is simulated. The fastest setting whose top-grasp successes are at least the old settings'
+minus 2 (and not significantly different by McNemar's test) is adopted; if none, none is. Test
+cases are never run here. Result (100 cases): before 62, s1+t4 57, s1+t4+q1500 69 (McNemar
+p = 0.23 against before), at 7.4, 4.8 and 4.1 median CPU-s per proposal: the last is
+``GM2Params``' default since.
+
+    .venv/bin/python scripts/gm2_budget.py [--cases 100] [--workers 2] [--out out/gm2_budget]
+
+Resumable: each finished case is one line of ``OUT/cases.jsonl``; a re-run skips those.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import statistics  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+SETTINGS = {
+    "before": {"survivors_per_grasp": 2.0, "transfer_sketch_kernels": 8, "query_kernels": 2500},
+    "s1+t4": {"survivors_per_grasp": 1.0, "transfer_sketch_kernels": 4, "query_kernels": 2500},
+    "s1+t4+q1500": {
+        "survivors_per_grasp": 1.0,
+        "transfer_sketch_kernels": 4,
+        "query_kernels": 1500,
+    },  # fmt: skip
+}
+"""Name → the GM2Params search-budget fields (the rest: the shipped GM2's)."""
+SEED = 0
+_GMS: dict = {}
+
+
+def _gm2s() -> dict:
+    import dataclasses
+
+    from ddg.gm import GM2
+    from ddg.gm._pretrained import default_gm2
+
+    if not _GMS:
+        base = default_gm2()
+        for name, change in SETTINGS.items():
+            q = dataclasses.replace(base.gm2_params, **change)
+            _GMS[name] = GM2(base.models, base.proto_ids, base.prototypes, base.params, q)
+    return _GMS
+
+
+def run_case(scene_id: str) -> dict:
+    """One val case: capture, each setting proposes on the same view and seed, top grasps
+    simulated (one trial per distinct grasp)."""
+    import numpy as np
+
+    from ddg.capture import capture_scene
+    from ddg.errors import SensingError
+    from ddg.objects import make_object
+    from ddg.scene import parse_scene_id, scene_from_id
+    from ddg.sim import simulate
+
+    scene = scene_from_id(scene_id)
+    cap = capture_scene(scene, make_object(parse_scene_id(scene_id)[0]))
+    if not cap.views:
+        return {"scene": scene_id, "skipped": "no kept view"}
+    v = cap.views[int(np.random.default_rng([SEED, scene.seed]).integers(len(cap.views)))]
+    out = {"scene": scene_id, "view": v.view_id, "settings": {}}
+    trials: dict[bytes, tuple[str, str | None]] = {}
+    for name, gm in _gm2s().items():
+        t = time.process_time()
+        try:
+            props = gm.propose(v.cloud.points, v.view.position, [SEED, scene.seed, 3], 50)
+        except SensingError as e:
+            out["settings"][name] = {"outcome": "no_grasp", "why": str(e)}
+            continue
+        cpu = time.process_time() - t
+        top = props.top(1)
+        w, g = np.asarray(top.waypoints[0]), int(top.grasp_type[0])
+        key = w.tobytes() + bytes([g])
+        if key not in trials:
+            r = simulate(scene, w, grasp_type=g)
+            trials[key] = (r.outcome, r.cause)
+        out["settings"][name] = {"outcome": trials[key][0], "cause": trials[key][1],
+                                 "cpu_s": cpu, "n": len(props)}  # fmt: skip
+    return out
+
+
+def _init() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", type=int, default=100)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=Path("out/gm2_budget"))
+    a = ap.parse_args()
+    from ddg.data._generate import plan_scenes
+    from ddg.eval._gea_stats import mcnemar_p
+
+    a.out.mkdir(parents=True, exist_ok=True)
+    sink = a.out / "cases.jsonl"
+    done = {}
+    if sink.is_file():
+        for line in sink.read_text().splitlines():
+            r = json.loads(line)
+            done[r["scene"]] = r
+    scenes = plan_scenes("val", 2 * a.cases + 50)
+
+    def n_cases() -> int:
+        return sum("skipped" not in r for r in done.values())
+
+    todo = [s for s in scenes if s not in done]
+    if n_cases() < a.cases:
+        import multiprocessing as mp
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+        ex = ProcessPoolExecutor(a.workers, mp_context=mp.get_context("spawn"), initializer=_init)
+        inflight = set()
+        with open(sink, "a") as f:
+            try:
+                while n_cases() < a.cases and (todo or inflight):
+                    while todo and len(inflight) < 2 * a.workers:
+                        inflight.add(ex.submit(run_case, todo.pop(0)))
+                    fin, inflight = wait(inflight, return_when=FIRST_COMPLETED)
+                    for fut in fin:
+                        r = fut.result()
+                        done[r["scene"]] = r
+                        f.write(json.dumps(r) + "\n")
+                        f.flush()
+                        print(f"  {n_cases()}/{a.cases} cases", flush=True)
+            finally:
+                ex.shutdown(wait=False, cancel_futures=True)
+    # The first a.cases non-skipped cases in scene order: the same cases for every setting.
+    cases = [done[s] for s in scenes if s in done and "skipped" not in done[s]][: a.cases]
+    ok = {n: [c["settings"][n]["outcome"] == "success" for c in cases] for n in SETTINGS}
+    print(f"\n{len(cases)} val cases (val objects), GM2 top-ranked grasp, seed {SEED}\n")
+    print("| setting | budget | successes | McNemar p vs before | median CPU s per proposal |")
+    print("| --- | --- | ---: | ---: | ---: |")
+    for n, change in SETTINGS.items():
+        b = sum(x and not y for x, y in zip(ok["before"], ok[n], strict=True))
+        c = sum(y and not x for x, y in zip(ok["before"], ok[n], strict=True))
+        cpu = [c_["settings"][n].get("cpu_s") for c_ in cases]
+        cpu = statistics.median([x for x in cpu if x is not None])
+        p = "-" if n == "before" else f"{mcnemar_p(b, c):.3f} ({b} lost, {c} won)"
+        print(f"| {n} | {change} | {sum(ok[n])}/{len(cases)} | {p} | {cpu:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
