@@ -7,7 +7,7 @@
 #   scripts/make_gm2_eval.sh [OUT_DIR] [WORKERS]      (defaults: out, 2 workers)
 #
 # Each run resumes when re-run. On this project's 2-core machine a val case takes about 20 s
-# per worker (GM1 ~5 s, GM2 ~9 s, the EMs, two or three trials), a test case with every variant
+# per worker (GM1 ~5 s, GM2 ~5 s, the EMs, two or three trials), a test case with every variant
 # about 25 s: val ~20 min, test ~60 min with 2 workers.
 set -euo pipefail
 OUT=${1:-out}
