@@ -24,7 +24,7 @@ from collections import Counter
 import mujoco
 import numpy as np
 import trimesh
-from gm1_reference import reference_set
+from gm1_reference import outcome_kind, reference_set
 
 from ddg.hands import load_hand
 from ddg.scene import scene_from_id
@@ -41,10 +41,6 @@ def _cylinder(r: float, h: float, z0: float = 0.0) -> trimesh.Trimesh:
     m = trimesh.creation.cylinder(radius=r, height=h, sections=24)
     m.apply_translation([0.0, 0.0, z0 + h / 2])
     return m
-
-
-def _kind(cause: str) -> str:
-    return {"success": "success", "collided_table": "collided"}.get(cause, "failure")
 
 
 def bench_reference(limit: int | None, record: bool) -> None:
@@ -70,7 +66,7 @@ def bench_reference(limit: int | None, record: bool) -> None:
             causes[name].append(r.cause or r.outcome)
     rate = {k: n / cpu[k] for k in configs}
     now, before = causes["now"], causes["before"]
-    agree = np.mean([_kind(a) == _kind(b) for a, b in zip(now, before, strict=True)])
+    agree = np.mean([outcome_kind(a) == outcome_kind(b) for a, b in zip(now, before, strict=True)])
     agree_cause = np.mean([a == b for a, b in zip(now, before, strict=True)])
     print(
         f"(a) GM1 reference set: {n} grasps of {len(scenes)} test scenes "

@@ -13,7 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["reference_set"]
+__all__ = ["outcome_kind", "reference_set"]
+
+
+def outcome_kind(cause: str) -> str:
+    """The fidelity check's outcome classes: success, collided (the table precheck), failure."""
+    return {"success": "success", "collided_table": "collided"}.get(cause, "failure")
 
 
 def _build(n_scenes: int, per_scene: int) -> dict[str, np.ndarray]:

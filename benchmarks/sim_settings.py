@@ -22,7 +22,7 @@ import time
 from collections import Counter
 
 import numpy as np
-from gm1_reference import reference_set
+from gm1_reference import outcome_kind, reference_set
 
 from ddg.scene import scene_from_id
 from ddg.sim import TrialConfig, model_for_scene, simulate
@@ -38,10 +38,6 @@ CANDIDATES = {
     "3 ms": ({}, TrialConfig(timestep=0.003, control_every=3)),
 }
 """Name → (MuJoCo option overrides, trial settings)."""
-
-
-def _kind(cause: str) -> str:
-    return {"success": "success", "collided_table": "collided"}.get(cause, "failure")
 
 
 def main() -> None:
@@ -78,7 +74,7 @@ def main() -> None:
     for name in settings:
         rate = n / cpu[name]
         pairs = zip(causes[name], causes["today"], strict=True)
-        agree = np.mean([_kind(a) == _kind(b) for a, b in pairs])
+        agree = np.mean([outcome_kind(a) == outcome_kind(b) for a, b in pairs])
         ok = "" if name == "today" else ("  ok" if agree >= GOAL_AGREEMENT else "  below goal")
         print(
             f"  {name:24s} {rate:5.2f} trials/core-s ({rate / base:4.2f}x), "
