@@ -67,6 +67,7 @@ def run_case(scene_id: str) -> dict:
 
     from ddg.capture import capture_scene
     from ddg.errors import SensingError
+    from ddg.eval._gea import case_view
     from ddg.objects import make_object
     from ddg.scene import parse_scene_id, scene_from_id
     from ddg.sim import simulate
@@ -75,7 +76,7 @@ def run_case(scene_id: str) -> dict:
     cap = capture_scene(scene, make_object(parse_scene_id(scene_id)[0]))
     if not cap.views:
         return {"scene": scene_id, "skipped": "no kept view"}
-    v = cap.views[int(np.random.default_rng([SEED, scene.seed]).integers(len(cap.views)))]
+    v = case_view(cap.views, SEED, scene.seed)
     out = {"scene": scene_id, "view": v.view_id, "settings": {}}
     trials: dict[bytes, tuple[str, str | None]] = {}
     for name, gm in _gm2s().items():

@@ -183,6 +183,11 @@ def _simulate(scene_id: str, grasps: list[tuple[np.ndarray, int]]) -> list[tuple
     return out
 
 
+def case_view(views: Sequence, seed: int, scene_seed: int):
+    """The kept view a case of this scene uses: one drawn with (seed, the scene's seed)."""
+    return views[int(np.random.default_rng([seed, scene_seed]).integers(len(views)))]
+
+
 def _prepare(pos: int, scene_id: str, ctx: dict | None = None) -> dict:
     """Capture, propose, let every variant pick, simulate the picks (one trial per distinct
     grasp). A skipped scene returns ``{"pos", "scene", "skipped"}``."""
@@ -199,7 +204,7 @@ def _prepare(pos: int, scene_id: str, ctx: dict | None = None) -> dict:
     cap = capture_scene(scene, make_object(parse_scene_id(scene_id)[0]))
     if not cap.views:
         return {"pos": pos, "scene": scene_id, "skipped": "no kept view (>= 250 object points)"}
-    v = cap.views[int(np.random.default_rng([cfg.seed, scene.seed]).integers(len(cap.views)))]
+    v = case_view(cap.views, cfg.seed, scene.seed)
     try:
         props = _gm(ctx).propose(v.cloud.points, v.view.position, [cfg.seed, scene.seed, 1],
                                  cfg.per_type)  # fmt: skip
