@@ -83,11 +83,8 @@ INPUT_CLOCK = (
 
 
 class Pick:
-    """One timed option pick. The user's wait starts when the page receives the press
-    (``pointerdown``, read from the page). Playwright's ``click()`` first waits until the option
-    is stable across two animation frames, which on a replaying software-WebGL page (8–10 frames
-    a second) takes about a second before the press is dispatched: ``call_s`` keeps that figure
-    too, from the ``click()`` call."""
+    """Open a dropdown and click one of its options, timed both ways (module doc): from the
+    press as the page received it, and from Playwright's ``click()`` call."""
 
     def __init__(self, page, label: str, option: str) -> None:
         self.page = page
@@ -105,11 +102,6 @@ class Pick:
         if down is None:
             raise AssertionError("the page recorded no pointerdown for the pick")
         return wall - down / 1000.0, t - self.t_call
-
-
-def pick(page, label: str, option: str) -> Pick:
-    """Open a dropdown and click one of its options (timed: :class:`Pick`)."""
-    return Pick(page, label, option)
 
 
 def text_input(page, label: str):
@@ -224,7 +216,7 @@ def main() -> None:
             for _ in range(args.repeat):
                 for v in ("failure", "success", "collided"):
                     summary, gid = expect[v]
-                    picked = pick(page, "Outcome", v)
+                    picked = Pick(page, "Outcome", v)
                     page.locator(f'tr[title="grasp {gid}"]').first.wait_for(timeout=30_000)
                     page.get_by_text(summary).first.wait_for(timeout=30_000)
                     times.append(picked.done())
@@ -237,12 +229,12 @@ def main() -> None:
             )
 
             # (b) row pick → replay playing (rows of the demo scenes, a new scene each time)
-            pick(page, "Outcome", "(any)")
+            Pick(page, "Outcome", "(any)")
             page.get_by_text("More filters", exact=False).first.click()
             text_input(page, "SQL filter").fill(sql)
             page.get_by_role("button", name="Apply SQL").click()
             wait_for(lambda: br.filters.get("sql") == sql, what="the SQL filter")
-            pick(page, "Sort by", "scene")
+            Pick(page, "Sort by", "scene")
             wait_for(lambda: br.sort == "scene_id" and br.result.page.rows, what="sort by scene")
             replay = s.panels["replay"]
             by_scene, other, same = {}, [], []
@@ -255,7 +247,7 @@ def main() -> None:
             for label in order[:12]:
                 gid = br.row_ids[label]
                 sid = label.split(" · ")[0].split(". ")[1]
-                picked = pick(page, "Row", label)
+                picked = Pick(page, "Row", label)
                 wait_for(
                     lambda g=gid: (
                         s.selected_grasp_id() == g and replay.playing and replay.frame > 0
