@@ -134,6 +134,7 @@ def bare_duckdb(files: list[str], outcome: str) -> float:
     import duckdb
 
     con = duckdb.connect()
+    con.execute("SET GLOBAL parquet_metadata_cache = true")  # as ddg's index queries do
     src = "read_parquet([" + ", ".join(f"'{f}'" for f in files) + "])"
     cond = f"outcome = '{outcome}'"
 

@@ -175,3 +175,25 @@ def test_a_store_written_before_the_emg_column_reads_it_as_null_and_can_be_score
     np.testing.assert_allclose([got[int(i)] for i in ids], scores)
     with pytest.raises(ConfigError, match="not one of em1, em2, em3, emg"):
         write_scores(root, "em9", ids, scores)
+
+
+def test_an_open_dataset_sees_scores_rewritten_in_place(tmp_path):
+    """The query connection caches Parquet footers; a shard rewritten under the same name (as
+    write_scores does, within the same second) must be read afresh, not through its old
+    footer."""
+    from ddg.data._scores import write_scores
+
+    root = tmp_path / "s"
+    w = DatasetWriter(root, orphan_age_s=0)
+    for i in (0, 30):
+        w.write_scene(**synthetic_scene(i))
+    w.close()
+    ds = Dataset.open(root)
+    n = ds.count()
+    assert ds.count("em1 IS NULL") == n  # footers read (and cached) before the rewrite
+    ids = ds.grasps(columns=["grasp_id"]).column(0).to_numpy()
+    for value in (0.25, 0.75):
+        write_scores(root, "em1", ids, np.full(n, value, np.float32))
+        got = ds.grasps(columns=["em1"]).column(0).to_numpy()
+        np.testing.assert_allclose(got, value)
+        assert ds.count("em1 > 0.5") == (n if value > 0.5 else 0)
