@@ -12,7 +12,8 @@ waits for the option to hold still over two animation frames, about a second on 
 replays in software WebGL; that figure is printed too, from the ``click()`` call:
 
 (a) a filter change (the Outcome dropdown picked) until the table's new totals are on screen —
-    target ≤ 1 s; baseline: the same page + totals queries run bare in DuckDB in this process;
+    target ≤ 1 s; baseline: the same page + totals queries run bare in DuckDB in this process
+    (with DuckDB's Parquet footer cache on, as ddg's queries run);
 (b) a row pick (the Row dropdown) until the replay is playing, its frame advanced, the header
     names the grasp and the canvas drew its next frame — target ≤ 2 s, for a row of another
     scene and of the open one; baseline: ``Dataset.grasp_arrays`` of that grasp (the store read

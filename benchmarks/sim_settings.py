@@ -10,9 +10,15 @@ failure / collided) with today's, and the successes.
 The candidates are MuJoCo solver and timestep settings a trial could take without changing the
 paper's protocol (lift 1 m, hold 2 s, the control rate kept near 100 Hz): a looser solver
 tolerance, fewer Newton iterations, a 2.5 ms step (with a shorter rest exit of the hold), a 3 ms
-step. None is adopted by default; this script is the record of why (see the issue's note).
+step, a looser convex-collision (CCD) tolerance and fewer CCD iterations. None is adopted by
+default; this script is the record of why (see the issue's note). Measured (2-core machine):
+the 2.5 ms step is 1.20× (1.25× with the shorter rest exit) but agrees with the settings before
+issue #16 on 97.9 % of the 482 grasps (98.1 % with today's), below the 98 % rule; the CCD
+settings are 0.98–1.02× on 160 grasps (the constraint solve, not the narrow phase, is most of a
+step: MuJoCo's timers give it 48 %, the narrow phase 28 %).
 
-Run: ``.venv/bin/python benchmarks/sim_settings.py [--limit N]`` (about 3 CPU-minutes at 482).
+Run: ``.venv/bin/python benchmarks/sim_settings.py [--limit N] [--only ccd]`` (about 3
+CPU-minutes at 482).
 """
 
 from __future__ import annotations
@@ -36,6 +42,9 @@ CANDIDATES = {
         TrialConfig(timestep=0.0025, control_every=4, hold_min_duration=0.3, rest_window=0.2),
     ),
     "3 ms": ({}, TrialConfig(timestep=0.003, control_every=3)),
+    "ccd tolerance 1e-4": ({"ccd_tolerance": 1e-4}, TrialConfig()),
+    "ccd 1e-4, 10 ccd iterations": ({"ccd_tolerance": 1e-4, "ccd_iterations": 10}, TrialConfig()),
+    "tolerance 1e-6, ccd 1e-4": ({"tolerance": 1e-6, "ccd_tolerance": 1e-4}, TrialConfig()),
 }
 """Name → (MuJoCo option overrides, trial settings)."""
 
@@ -43,13 +52,15 @@ CANDIDATES = {
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--limit", type=int, default=None, help="every k-th grasp, about N of them")
+    ap.add_argument("--only", default="", help="run only the candidates whose name has this")
     args = ap.parse_args()
     ref = reference_set()
     n_all = len(ref["scene"])
     stride = 1 if args.limit is None else max(1, n_all // args.limit)
     idx = list(range(0, n_all, stride))[: args.limit]
     scenes = {s: scene_from_id(s) for s in dict.fromkeys(ref["scene"][idx].tolist())}
-    settings = {"today": ({}, TrialConfig()), **CANDIDATES}
+    chosen = {k: v for k, v in CANDIDATES.items() if args.only in k}
+    settings = {"today": ({}, TrialConfig()), **chosen}
     cpu, steps = Counter(), Counter()
     causes: dict[str, list[str]] = {k: [] for k in settings}
     for i in idx:
