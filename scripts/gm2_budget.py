@@ -27,7 +27,6 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -98,54 +97,22 @@ def run_case(scene_id: str) -> dict:
     return out
 
 
-def _init() -> None:
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=100)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("out/gm2_budget"))
     a = ap.parse_args()
+    from _val_cases import load_cases, n_cases, run_cases
+
     from ddg.data._generate import plan_scenes
     from ddg.eval._gea_stats import mcnemar_p
 
-    a.out.mkdir(parents=True, exist_ok=True)
     sink = a.out / "cases.jsonl"
-    done = {}
-    if sink.is_file():
-        for line in sink.read_text().splitlines():
-            r = json.loads(line)
-            done[r["scene"]] = r
+    done = load_cases(sink)
     scenes = plan_scenes("val", 2 * a.cases + 50)
-
-    def n_cases() -> int:
-        return sum("skipped" not in r for r in done.values())
-
-    todo = [s for s in scenes if s not in done]
-    if n_cases() < a.cases:
-        import multiprocessing as mp
-        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-
-        ex = ProcessPoolExecutor(a.workers, mp_context=mp.get_context("spawn"), initializer=_init)
-        inflight = set()
-        with open(sink, "a") as f:
-            try:
-                while n_cases() < a.cases and (todo or inflight):
-                    while todo and len(inflight) < 2 * a.workers:
-                        inflight.add(ex.submit(run_case, todo.pop(0)))
-                    fin, inflight = wait(inflight, return_when=FIRST_COMPLETED)
-                    for fut in fin:
-                        r = fut.result()
-                        done[r["scene"]] = r
-                        f.write(json.dumps(r) + "\n")
-                        f.flush()
-                        print(f"  {n_cases()}/{a.cases} cases", flush=True)
-            finally:
-                ex.shutdown(wait=False, cancel_futures=True)
+    todo = [(s, ()) for s in scenes if s not in done]
+    run_cases(sink, done, todo, run_case, a.workers, lambda s: n_cases(done) < a.cases)
     # The first a.cases non-skipped cases in scene order: the same cases for every setting.
     cases = [done[s] for s in scenes if s in done and "skipped" not in done[s]][: a.cases]
     ok = {n: [c["settings"][n]["outcome"] == "success" for c in cases] for n in SETTINGS}

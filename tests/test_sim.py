@@ -105,6 +105,17 @@ def test_opening_the_hand_at_hold_drops_the_can(can_models, grasp):
     assert r.lift_drift[2] > 0.05
 
 
+def test_relaxed_wrist_stops_the_push_and_the_can_is_still_held(can_models, grasp):
+    """relax_wrist moves the wrist's target onto the wrist before closing: the close starts
+    from where the hand is, so the grasp differs from the pushing trial's but still holds."""
+    push = simulate(can_models[1.0], grasp, TrialConfig())
+    relax = simulate(can_models[1.0], grasp, TrialConfig(relax_wrist=True))
+    assert relax.success, relax.cause
+    k_push = np.flatnonzero(push.recording.phase == 1)[0]
+    k_relax = np.flatnonzero(relax.recording.phase == 1)[0]
+    assert not np.allclose(push.recording.wrist[k_push + 5], relax.recording.wrist[k_relax + 5])
+
+
 def test_path_through_the_table_collides_without_dynamics(can_models, grasp):
     w = grasp.copy()
     w[:, 2] = np.linspace(0.3, -0.05, len(w))  # dive through the table top

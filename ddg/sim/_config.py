@@ -135,6 +135,10 @@ class TrialConfig:
     """Success needs the object raised by at least this fraction of ``lift_height``."""
     max_speed: float = 50.0
     """Any body speed above this is a blow-up, m/s or rad/s (reported as ``sim_unstable``)."""
+    relax_wrist: bool = False
+    """Before closing, move the wrist's target to where the wrist actually is, so a hand the
+    object or the table blocked on its approach stops pushing through the weld (ours, not the
+    paper's; off by default: measured on val by ``scripts/trial_details.py``, not adopted)."""
     open_at_hold: bool = False
     """Test hook: open the hand when the hold starts (the grasp must then drop the object)."""
     record: bool = True

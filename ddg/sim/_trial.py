@@ -381,6 +381,10 @@ def _dynamics(run: _Runner, w: np.ndarray, drift: list[float]) -> tuple[bool, st
     turned = 2.0 * float(np.arccos(np.clip(abs(np.dot(obj[3:], obj0[3:])), 0.0, 1.0)))
     pushed = moved > cfg.push_threshold or turned > cfg.push_angle
 
+    if cfg.relax_wrist:  # the weld's pull towards a target inside the object ends here
+        d.mocap_pos[mid] = d.xpos[ids.root_body_id]
+        d.mocap_quat[mid] = d.xquat[ids.root_body_id]
+
     # Close: ramp the targets to the closing targets, then wait for the fingers to settle.
     run.phase = Phase.CLOSE
     run.phase_start("close")
