@@ -22,11 +22,12 @@ _DUCK = {pa.float32(): "FLOAT", pa.float64(): "DOUBLE", pa.int8(): "TINYINT",
 """DuckDB's names of the index schemas' column types (for columns an old shard lacks)."""
 
 
-_CONFIG = "SET GLOBAL parquet_metadata_cache = true"
+_FOOTER_CACHE = "SET GLOBAL parquet_metadata_cache = true"
 """DuckDB keeps each Parquet file's footer (schema, row-group statistics) after its first
 read, so a query no longer re-reads and re-parses every file's footer: on a 2.4M-row index
-this made a filtered table page 5.6× faster (102 → 18 ms). The cache is keyed by path and
-modification time, and a compaction writes new files, so it never serves a stale footer."""
+this made a filtered table page 5.6× faster (102 → 18 ms). DuckDB checks a cached footer
+against the file before using it; a compaction writes new files, and a shard rewritten under
+its own name (``write_scores``) is read afresh, even within the same second (tested)."""
 
 
 def _sql_list(paths: Sequence[str]) -> str:
@@ -60,7 +61,7 @@ class IndexQuery:
             with self._lock:
                 if self._con is None:
                     self._con = duckdb.connect(":memory:")
-                    self._con.execute(_CONFIG)
+                    self._con.execute(_FOOTER_CACHE)
                 cur = self._con.cursor()
                 self._cursors.append(cur)
             self._local.cursor = cur
