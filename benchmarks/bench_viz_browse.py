@@ -134,8 +134,10 @@ def bare_duckdb(files: list[str], outcome: str) -> float:
     """The same totals + first-page queries straight in DuckDB (no ddg, no viser, no browser)."""
     import duckdb
 
+    from ddg.data._index import _FOOTER_CACHE
+
     con = duckdb.connect()
-    con.execute("SET GLOBAL parquet_metadata_cache = true")  # as ddg's index queries do
+    con.execute(_FOOTER_CACHE)  # as ddg's index queries run
     src = "read_parquet([" + ", ".join(f"'{f}'" for f in files) + "])"
     cond = f"outcome = '{outcome}'"
 

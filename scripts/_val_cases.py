@@ -28,6 +28,22 @@ def n_cases(done: dict[str, dict]) -> int:
     return sum("skipped" not in r for r in done.values())
 
 
+def first_cases(done: dict[str, dict], scenes: list[str], n: int) -> list[dict]:
+    """The first ``n`` results that are cases, in ``scenes`` order: the same cases for every
+    setting a study compares."""
+    return [done[s] for s in scenes if s in done and "skipped" not in done[s]][:n]
+
+
+def paired(base: list[bool], other: list[bool]) -> str:
+    """``other`` against ``base`` on the same cases: McNemar's exact p and the discordant
+    counts, as ``"0.230 (9 lost, 16 won)"``."""
+    from ddg.eval._gea_stats import mcnemar_p
+
+    lost = sum(x and not y for x, y in zip(base, other, strict=True))
+    won = sum(y and not x for x, y in zip(base, other, strict=True))
+    return f"{mcnemar_p(lost, won):.3f} ({lost} lost, {won} won)"
+
+
 def _init() -> None:
     import signal
 

@@ -103,28 +103,24 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("out/gm2_budget"))
     a = ap.parse_args()
-    from _val_cases import load_cases, n_cases, run_cases
+    from _val_cases import first_cases, load_cases, n_cases, paired, run_cases
 
     from ddg.data._generate import plan_scenes
-    from ddg.eval._gea_stats import mcnemar_p
 
     sink = a.out / "cases.jsonl"
     done = load_cases(sink)
     scenes = plan_scenes("val", 2 * a.cases + 50)
     todo = [(s, ()) for s in scenes if s not in done]
     run_cases(sink, done, todo, run_case, a.workers, lambda s: n_cases(done) < a.cases)
-    # The first a.cases non-skipped cases in scene order: the same cases for every setting.
-    cases = [done[s] for s in scenes if s in done and "skipped" not in done[s]][: a.cases]
+    cases = first_cases(done, scenes, a.cases)
     ok = {n: [c["settings"][n]["outcome"] == "success" for c in cases] for n in SETTINGS}
     print(f"\n{len(cases)} val cases (val objects), GM2 top-ranked grasp, seed {SEED}\n")
     print("| setting | budget | successes | McNemar p vs before | median CPU s per proposal |")
     print("| --- | --- | ---: | ---: | ---: |")
     for n, change in SETTINGS.items():
-        b = sum(x and not y for x, y in zip(ok["before"], ok[n], strict=True))
-        c = sum(y and not x for x, y in zip(ok["before"], ok[n], strict=True))
-        cpu = [c_["settings"][n].get("cpu_s") for c_ in cases]
+        cpu = [case["settings"][n].get("cpu_s") for case in cases]
         cpu = statistics.median([x for x in cpu if x is not None])
-        p = "-" if n == "before" else f"{mcnemar_p(b, c):.3f} ({b} lost, {c} won)"
+        p = "-" if n == "before" else paired(ok["before"], ok[n])
         print(f"| {n} | {change} | {sum(ok[n])}/{len(cases)} | {p} | {cpu:.2f} |")
 
 

@@ -90,7 +90,7 @@ def run_case(scene_id: str, have: dict | None = None) -> dict:
             continue
         r = simulate(scene, w, TrialConfig(**change), grasp_type=g)
         res = {"outcome": r.outcome, "cause": r.cause, "steps": r.n_steps}
-        if name == "today" and have and have.get("today", {}).get("cause", 0) != r.cause:
+        if name == "today" and have and have["today"]["cause"] != r.cause:  # same grasp?
             raise RuntimeError(f"{scene_id}: today's trial no longer gives its stored outcome")
         out["variants"][name] = res
     return out
@@ -102,33 +102,31 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("out/trial_details"))
     a = ap.parse_args()
-    from _val_cases import load_cases, n_cases, run_cases
+    from _val_cases import first_cases, load_cases, n_cases, paired, run_cases
 
     from ddg.data._generate import plan_scenes
-    from ddg.eval._gea_stats import mcnemar_p
 
     sink = a.out / "cases.jsonl"
     done = load_cases(sink)
     scenes = plan_scenes("val", 2 * a.cases + 50)
     # a case of an earlier run that lacks a variant added since runs for that variant only
-    first = [s for s in scenes if s in done and "skipped" not in done[s]][: a.cases]
-    todo = [(s, (done[s]["variants"],)) for s in first if set(VARIANTS) - set(done[s]["variants"])]
+    first = first_cases(done, scenes, a.cases)
+    todo = [(c["scene"], (c["variants"],)) for c in first if set(VARIANTS) - set(c["variants"])]
     todo += [(s, (None,)) for s in scenes if s not in done]
     run_cases(sink, done, todo, run_case, a.workers, lambda s: s in done or n_cases(done) < a.cases)
-    # The first a.cases non-skipped cases in scene order: the same cases for every variant.
-    cases = [done[s] for s in scenes if s in done and "skipped" not in done[s]][: a.cases]
+    cases = first_cases(done, scenes, a.cases)
     ok = {n: [c["variants"][n]["outcome"] == "success" for c in cases] for n in VARIANTS}
     steps0 = sum(c["variants"]["today"]["steps"] for c in cases)
     print(f"\n{len(cases)} val cases (val objects), GM1's top-ranked grasp, seed {SEED}\n")
     print("| variant | successes | McNemar p vs today | failure causes | physics steps vs today |")
     print("| --- | ---: | ---: | --- | ---: |")
     for n in VARIANTS:
-        b = sum(x and not y for x, y in zip(ok["today"], ok[n], strict=True))
-        c = sum(y and not x for x, y in zip(ok["today"], ok[n], strict=True))
-        p = "-" if n == "today" else f"{mcnemar_p(b, c):.3f} ({b} lost, {c} won)"
-        causes = Counter(c_["variants"][n]["cause"] for c_ in cases if c_["variants"][n]["cause"])
+        p = "-" if n == "today" else paired(ok["today"], ok[n])
+        causes = Counter(
+            case["variants"][n]["cause"] for case in cases if case["variants"][n]["cause"]
+        )
         why = ", ".join(f"{k} {v}" for k, v in causes.most_common())
-        steps = sum(c_["variants"][n]["steps"] for c_ in cases) / max(steps0, 1)
+        steps = sum(case["variants"][n]["steps"] for case in cases) / max(steps0, 1)
         print(f"| {n} | {sum(ok[n])}/{len(cases)} | {p} | {why} | {steps:.2f}× |")
 
 
