@@ -282,3 +282,55 @@ def test_a_variant_whose_own_gm_proposes_nothing_fails_that_case(monkeypatch):
         "V2"]["why"]  # fmt: skip
     assert len(rec["sims"]) == 1 and rec["picks"]["V1"]["outcome"] in ("success", "failure",
                                                                         "collided")  # fmt: skip
+    # and on the paper's test cases this case is not one of V2's (it has no candidate)
+    ctx["config"] = GEAConfig(n_cases=1, full_cases=0, per_type=1, paper_cases=True)
+    rec = _prepare(0, "mug_021-0", ctx)
+    assert rec["picks"]["V2"]["any_success"] is False
+
+
+def test_paper_cases_count_a_case_when_one_of_its_candidates_succeeds(tiny_run, tmp_path):
+    """The paper's test sets hold only scenes with a successful grasp: with paper_cases the
+    candidates are simulated in GM order until one succeeds, which agrees with simulating all."""
+    full = json.loads((tiny_run / "cases.jsonl").read_text().splitlines()[0])
+    y = [o == "success" for o in full["outcomes"]]
+    config = GEAConfig(n_cases=1, full_cases=0, per_type=1, paper_cases=True)
+    r = gea_evaluation([gm_variant()], tmp_path / "run", config, progress=False)
+    (case,) = r.records
+    assert case["case_id"] == full["case_id"]
+    assert case["picks"]["V1"]["any_success"] == any(y)
+    # the search stops at the first success in GM order (all ten when none succeeds)
+    assert case["trials"] == (y.index(True) + 1 if any(y) else len(y))
+    pc = r.summary["paper_cases"]
+    assert pc["variants"][0]["n"] == int(any(y))
+    assert "scenes with a successful candidate" in (tmp_path / "run" / "report.md").read_text()
+    # a run without the setting has no such section, and its config does not name it
+    assert (
+        gea_evaluation(
+            [gm_variant()],
+            tmp_path / "plain",
+            GEAConfig(n_cases=1, full_cases=0, per_type=1),
+            progress=False,
+        ).summary["paper_cases"]
+        is None
+    )
+    assert "paper_cases" not in json.loads((tmp_path / "plain" / "config.json").read_text())
+
+
+def test_paper_case_rates_use_each_variants_own_cases_and_pairs_the_shared_ones():
+    from ddg.eval._gea_stats import paper_cases
+
+    def case(v1, k1, v2, k2):
+        return {"picks": {"V1": {"outcome": v1, "any_success": k1},
+                          "V2": {"outcome": v2, "any_success": k2}}}  # fmt: skip
+
+    s, f = "success", "failure"
+    cases = [case(s, True, s, True), case(f, True, s, True), case(f, False, f, True),
+             case(f, True, f, False), case(f, False, f, False)]  # fmt: skip
+    pc = paper_cases(cases, ["V1", "V2"], ["GM1", "GM2"])
+    rows = {r["name"]: r for r in pc["variants"]}
+    assert (rows["V1"]["successes"], rows["V1"]["n"]) == (1, 3)
+    assert (rows["V2"]["successes"], rows["V2"]["n"]) == (2, 3)
+    (p,) = pc["pairs"]
+    assert (p["n"], p["a_only"], p["b_only"]) == (2, 0, 1)  # the two cases both count on
+    assert p["fisher_p_own_cases"] == pytest.approx(1.0)  # 1/3 against 2/3
+    assert paper_cases([{"picks": {"V1": {"outcome": s}}}], ["V1"], ["GM1"]) is None

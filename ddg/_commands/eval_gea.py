@@ -47,6 +47,9 @@ class EvalGea:
     """GM1 candidates per grasp type (the paper's 10: about 100 per case)."""
     workers: int = 1
     """Worker processes (cases are independent; this process writes the results)."""
+    paper_cases: bool = False
+    """Also simulate each variant's candidates in GM order until one succeeds, and report the
+    rates on the paper's test cases: the scenes with a successful grasp."""
     hand: str = "dlr2"
     """Hand of GM1 and the EMs."""
     json: bool = False
@@ -66,7 +69,7 @@ class EvalGea:
             raise ConfigError(f"--out {self.out} is a file; this command writes a directory")
         config = GEAConfig(n_cases=self.n_cases, full_cases=self.full_cases, split=self.split,
                            seed=self.seed, per_type=self.per_type, hand=self.hand,
-                           workers=self.workers)  # fmt: skip
+                           workers=self.workers, paper_cases=self.paper_cases)  # fmt: skip
         variants = [gm_variant()]
         if self.gm2:
             variants.append(gm_variant("V2", "GM2", gm="gm2"))

@@ -20,6 +20,12 @@ Readings of the paper:
 - V12-V17 tune the top candidate of one EM variant (the paper tunes against V8's EM3) with
   GA1-3 / SA1-3 (``ddg.opt.tune_top``); their tuned grasp is simulated.
 - A table collision counts as a failure (the paper's DS1 totals do the same).
+- The paper's test sets hold only scenes with a successful grasp (section "Data Collection
+  Methodology": "DS1 and DS2 only contain scenes that have at least one successful grasp"; TS1
+  is DS1's test part, TS2 DS2's). Here every case counts; with ``paper_cases`` each variant's
+  candidates are also simulated in their GM's order until one succeeds (or none is left), and
+  the report adds the rates on the cases where one did, each variant on its own candidates'
+  cases (V1 and the EMs of GM1's on TS1-like cases, V2 on TS2-like ones), as the paper does.
 
 Resumable: ``DIR/config.json`` states what was evaluated; ``DIR/cases.jsonl`` gets one JSON line
 per finished case (or skipped scene), written by this process only.
@@ -101,6 +107,9 @@ class GEAConfig:
     """Worker processes, one case each at a time (results are written by this process)."""
     max_scenes: int | None = None
     """Scenes tried before giving up on n_cases usable ones (default 2·n_cases + 50)."""
+    paper_cases: bool = False
+    """Also find whether any of each variant's candidates succeeds (simulated in GM order until
+    one does), for the paper's test cases: the scenes with a successful grasp (module doc)."""
 
     def __post_init__(self) -> None:
         if self.n_cases < 1:
@@ -183,6 +192,18 @@ def _simulate(scene_id: str, grasps: list[tuple[np.ndarray, int]]) -> list[tuple
     return out
 
 
+def _any_success(scene_id: str, props, sims: dict) -> bool:
+    """Whether any of ``props``' candidates succeeds: those in ``sims`` are read, the rest are
+    simulated in GM order until one succeeds (each added to ``sims``)."""
+    for w, t in zip(props.waypoints, props.grasp_type, strict=True):
+        h = _hash(w, t)
+        if h not in sims:
+            sims[h] = _simulate(scene_id, [(w, int(t))])[0]
+        if sims[h][0] == "success":
+            return True
+    return False
+
+
 def case_view(views: Sequence, seed: int, scene_seed: int):
     """The kept view a case of this scene uses: one drawn with (seed, the scene's seed)."""
     return views[int(np.random.default_rng([seed, scene_seed]).integers(len(views)))]
@@ -216,7 +237,7 @@ def _prepare(pos: int, scene_id: str, ctx: dict | None = None) -> dict:
                     np.asarray(v.cloud.points, np.float32), np.asarray(v.view.T_world_cam),
                     v.view.intrinsics, v.view.position)  # fmt: skip
     m = len(props)
-    scores, picks, grasps = {}, {}, {}
+    scores, picks, grasps, own_props = {}, {}, {}, {}
     for k, var in enumerate(variants):
         if var.gm is not None:  # its own proposals on the same view, e.g. V2 (GM2)
             try:
@@ -228,6 +249,7 @@ def _prepare(pos: int, scene_id: str, ctx: dict | None = None) -> dict:
                                    "n_candidates": 0, "why": str(e)}  # fmt: skip
                 continue
             own = own.top(len(own))
+            own_props[var.name] = own
             s = np.asarray(var.score(case, own), np.float64).reshape(-1)
             top = int(order(s)[0])
             h = _hash(own.waypoints[top], own.grasp_type[top])
@@ -251,10 +273,16 @@ def _prepare(pos: int, scene_id: str, ctx: dict | None = None) -> dict:
             picks[var.name] = {"index": None, "start": top, "hash": h, "score": float(g.score),
                                "start_score": float(g.start_score)}  # fmt: skip
     sims = dict(zip(grasps, _simulate(scene_id, list(grasps.values())), strict=True))
+    if cfg.paper_cases:
+        found = {"gm1": _any_success(scene_id, props, sims)}
+        for name, own in own_props.items():
+            found[name] = _any_success(scene_id, own, sims)
+        for name, p in picks.items():  # an own GM that proposed nothing: no candidate
+            p["any_success"] = found.get(name, False) if "gm" in p else found["gm1"]
     return {"pos": pos, "scene": scene_id, "case_id": case.case_id, "view": v.view_id,
             "n_candidates": m, "grasp_type": props.grasp_type.astype(int).tolist(),
             "scores": scores, "picks": picks, "sims": sims, "waypoints": props.waypoints,
-            "seconds": time.perf_counter() - t0}  # fmt: skip
+            "trials": len(sims), "seconds": time.perf_counter() - t0}  # fmt: skip
 
 
 # ---------------------------------------------------------------- the run (parent side)
@@ -286,6 +314,7 @@ def _identity(config: GEAConfig, variants: Sequence[Variant], gm) -> dict:
         "per_type": config.per_type,
         "full_cases": config.full_cases,
         "hand": config.hand,
+        **({"paper_cases": True} if config.paper_cases else {}),  # older runs lack the key
         "gm": "default GM1" if gm is None else repr(gm),
         "variants": [
             {

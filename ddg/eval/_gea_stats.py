@@ -27,6 +27,7 @@ __all__ = [
     "dominance_edges",
     "mcnemar_p",
     "pairwise_tests",
+    "paper_cases",
     "plot_dominance",
     "plot_rank_curves",
     "rank_curves",
@@ -188,7 +189,7 @@ def summarise(records: dict[int, dict], variants, config, scene_ids) -> dict:
             sum(
                 len(c["outcomes"])
                 if c["full"]
-                else len({p["hash"] for p in c["picks"].values() if p["hash"]})
+                else c.get("trials", len({p["hash"] for p in c["picks"].values() if p["hash"]}))
                 for c in cases
             )
         ),
@@ -202,6 +203,7 @@ def summarise(records: dict[int, dict], variants, config, scene_ids) -> dict:
             "fisher_edges": dominance_edges(pairs, test="fisher_p"),
         },
         "curves": rank_curves(y_full, ranked),
+        "paper_cases": paper_cases(cases, names, labels),
         "cases": [
             {
                 "case": c["case"],
@@ -212,6 +214,30 @@ def summarise(records: dict[int, dict], variants, config, scene_ids) -> dict:
             for c in cases
         ],
     }
+
+
+def paper_cases(cases: list[dict], names: list[str], labels: list[str]) -> dict | None:
+    """The rates on the paper's test cases (a case counts for a variant when one of its own
+    candidates succeeds, ``any_success``; ``GEAConfig.paper_cases``), and each pair's tests
+    on the cases that count for both; None when the run did not look."""
+    if not cases or any("any_success" not in p for c in cases for p in c["picks"].values()):
+        return None
+    ok = np.array([[c["picks"][v]["outcome"] == "success" for c in cases] for v in names], bool)
+    kept = np.array([[c["picks"][v]["any_success"] for c in cases] for v in names], bool)
+    rows = []
+    for i, (name, label) in enumerate(zip(names, labels, strict=True)):
+        n, k = int(kept[i].sum()), int((ok[i] & kept[i]).sum())
+        rows.append({"name": name, "label": label, "successes": k, "n": n,
+                     "success_rate": k / n if n else math.nan})  # fmt: skip
+    pairs = []
+    for i in range(len(names)):
+        for j in range(i + 1, len(names)):
+            both = kept[i] & kept[j]
+            (p,) = pairwise_tests([names[i], names[j]], ok[[i, j]][:, both])
+            a, b = rows[i], rows[j]  # the paper's test: each rate on its own cases
+            own = fisher_p(a["successes"], a["n"], b["successes"], b["n"])
+            pairs.append({**p, "n": int(both.sum()), "fisher_p_own_cases": own})
+    return {"n_cases": len(cases), "variants": rows, "pairs": pairs}
 
 
 def _fmt(x, pct: bool = False) -> str:
@@ -280,10 +306,40 @@ def report_markdown(s: dict) -> str:
         "",
         "![success vs rank](success_vs_rank.png)",
     ]
+    if s.get("paper_cases"):
+        lines += _paper_cases_markdown(s["paper_cases"])
     if s["skipped"]:
         lines += ["", "## Skipped scenes", ""]
         lines += [f"- {k['scene']}: {k['reason']}" for k in s["skipped"]]
     return "\n".join(lines) + "\n"
+
+
+def _paper_cases_markdown(pc: dict) -> list[str]:
+    lines = [
+        "",
+        "## The paper's test cases: scenes with a successful candidate",
+        "",
+        "The paper's test sets keep only scenes where at least one of the GM's grasps succeeds "
+        "(its DS1 and DS2); here a case counts for a variant when one of its own candidates "
+        f"succeeds (simulated in GM order until one does), of the {pc['n_cases']} cases above.",
+        "",
+        "| Variant | Method | Succs | n | Succ % |",
+        "| --- | --- | ---: | ---: | ---: |",
+    ]
+    lines += [f"| {r['name']} | {r['label']} | {r['successes']} | {r['n']} | "
+              f"{_fmt(r['success_rate'], True)} |" for r in pc["variants"]]  # fmt: skip
+    lines += [
+        "",
+        "Paired on the n cases that count for both (McNemar); Fisher's test as the paper's, "
+        "on each variant's own cases (the rates above):",
+        "",
+        "| A | B | n | A succs | B succs | A only | B only | McNemar p | Fisher p, own cases |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    lines += [f"| {p['a']} | {p['b']} | {p['n']} | {p['a_successes']} | {p['b_successes']} | "
+              f"{p['a_only']} | {p['b_only']} | {p['mcnemar_p']:.3g} | "
+              f"{p['fisher_p_own_cases']:.3g} |" for p in pc["pairs"]]  # fmt: skip
+    return lines
 
 
 def _plt():
