@@ -4,8 +4,9 @@ GM1's and GM2's top-ranked grasps on the same 100 val cases as ``trial_details.p
 ``gm2_budget.py`` (val objects; the case's view and the GMs' seeds as ``ddg eval-gea --split
 val`` draws them), with the demonstrations as they are now, stored under ``--label``. The
 demonstrations before a change are the label ``before``: ``--import-before`` reads them from
-those two studies' results (their GM1 ``today`` and GM2 ``s1+t4+q1500`` are today's settings
-of the old demonstrations; the runs are deterministic, so a re-run gives the same grasps).
+those two studies' results, which must have been run first with their default ``--out``
+(their GM1 ``today`` and GM2 ``s1+t4+q1500`` are today's settings of the old demonstrations;
+the runs are deterministic, so a re-run gives the same grasps).
 
 Rule, fixed before any result was seen: a change goes to the test cases only if GM1's top
 grasp does not lose against ``before`` on val (more successes, McNemar on the same cases
@@ -84,6 +85,13 @@ def run_case(scene_id: str, label: str) -> dict:
 
 def import_before(sink: Path) -> None:
     """The label ``before`` from the two earlier val studies' stored cases."""
+    for f, script in (
+        ("out/trial_details", "trial_details.py"),
+        ("out/gm2_budget", "gm2_budget.py"),
+    ):
+        if not Path(f, "cases.jsonl").is_file():
+            raise SystemExit(f"{f}/cases.jsonl not found: run scripts/{script} first (its "
+                             "default --out), then --import-before")  # fmt: skip
     gm1 = {
         json.loads(line)["scene"]: json.loads(line)
         for line in Path("out/trial_details/cases.jsonl").read_text().splitlines()
