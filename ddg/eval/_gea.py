@@ -82,7 +82,7 @@ __all__ = [
     "tune_variant",
 ]
 
-CONFIG_VERSION = 1
+CONFIG_VERSION = 2
 NO_PROPOSAL = "no_proposal"
 """The cause of a variant's failure when its own GM proposed nothing on the case's view."""
 
@@ -238,17 +238,26 @@ def _prepare(pos: int, scene_id: str, ctx: dict | None = None) -> dict:
                     v.view.intrinsics, v.view.position)  # fmt: skip
     m = len(props)
     scores, picks, grasps, own_props = {}, {}, {}, {}
+    proposed: dict[tuple[str, int], object] = {}  # (GM, per type) → its proposals, or why not
     for k, var in enumerate(variants):
         if var.gm is not None:  # its own proposals on the same view, e.g. V2 (GM2)
-            try:
-                own = _own_gm(ctx, var.gm).propose(
-                    v.cloud.points, v.view.position, [cfg.seed, scene.seed, 3, k], var.gm_per_type
-                )
-            except SensingError as e:  # the case stays: this variant has no grasp, a failure
+            key = (var.gm, var.gm_per_type)
+            if key not in proposed:
+                # One proposal per GM and case, shared by its variants (V2 and V9-V11 rank the
+                # same GM2 grasps, as the paper's TS2); the seed's last word, 1, is V2's old
+                # place in the variant list, so runs made before this re-create.
+                try:
+                    own = _own_gm(ctx, var.gm).propose(
+                        v.cloud.points, v.view.position, [cfg.seed, scene.seed, 3, 1], key[1]
+                    )
+                    proposed[key] = own.top(len(own))
+                except SensingError as e:  # the case stays: these variants have no grasp
+                    proposed[key] = e
+            own = proposed[key]
+            if isinstance(own, SensingError):
                 picks[var.name] = {"index": None, "gm": var.gm, "hash": None, "score": None,
-                                   "n_candidates": 0, "why": str(e)}  # fmt: skip
+                                   "n_candidates": 0, "why": str(own)}  # fmt: skip
                 continue
-            own = own.top(len(own))
             own_props[var.name] = own
             s = np.asarray(var.score(case, own), np.float64).reshape(-1)
             top = int(order(s)[0])
@@ -275,7 +284,7 @@ def _prepare(pos: int, scene_id: str, ctx: dict | None = None) -> dict:
     sims = dict(zip(grasps, _simulate(scene_id, list(grasps.values())), strict=True))
     if cfg.paper_cases:
         found = {"gm1": _any_success(scene_id, props, sims)}
-        for name, own in own_props.items():
+        for name, own in own_props.items():  # shared proposals: the search runs once
             found[name] = _any_success(scene_id, own, sims)
         for name, p in picks.items():  # an own GM that proposed nothing: no candidate
             p["any_success"] = found.get(name, False) if "gm" in p else found["gm1"]
