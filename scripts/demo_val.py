@@ -1,9 +1,10 @@
 """A change of the shipped demonstrations, judged on validation cases only (issue #15).
 
 GM1's and GM2's top-ranked grasps on the same 100 val cases as ``trial_details.py`` and
-``gm2_budget.py`` (val objects; the case's view and the GMs' seeds as ``ddg eval-gea --split
-val`` draws them), with the demonstrations as they are now, stored under ``--label``. The
-demonstrations before a change are the label ``before``: ``--import-before`` reads them from
+``gm2_budget.py`` (val objects; the case's view and GM1's seed as ``ddg eval-gea --split val``
+draws them, GM2's as ``gm2_budget.py``'s), with the demonstrations as they are now, stored
+under ``--label``. The demonstrations before a change are the label ``before``:
+``--import-before`` reads them from
 those two studies' results, which must have been run first with their default ``--out``
 (their GM1 ``today`` and GM2 ``s1+t4+q1500`` are today's settings of the old demonstrations;
 the runs are deterministic, so a re-run gives the same grasps).
@@ -47,7 +48,9 @@ from ddg.gm._demonstration import GRASP_TYPES  # noqa: E402
 
 SEED = 0
 GMS = {"gm1": (1, 10), "gm2": (3, 50)}
-"""GM → (the last word of its seed, grasps per type), as ``ddg eval-gea`` proposes."""
+"""GM → (the last word of its seed, grasps per type): GM1 as ``ddg eval-gea`` proposes, GM2 as
+``gm2_budget.py`` does (its results are the baseline; ``eval-gea`` seeds GM2 with one more
+word since its variants share one proposal)."""
 
 
 def run_case(scene_id: str, label: str) -> dict:
@@ -92,14 +95,10 @@ def import_before(sink: Path) -> None:
         if not Path(f, "cases.jsonl").is_file():
             raise SystemExit(f"{f}/cases.jsonl not found: run scripts/{script} first (its "
                              "default --out), then --import-before")  # fmt: skip
-    gm1 = {
-        json.loads(line)["scene"]: json.loads(line)
-        for line in Path("out/trial_details/cases.jsonl").read_text().splitlines()
-    }
-    gm2 = {
-        json.loads(line)["scene"]: json.loads(line)
-        for line in Path("out/gm2_budget/cases.jsonl").read_text().splitlines()
-    }
+    from _val_cases import load_cases
+
+    gm1 = load_cases(Path("out/trial_details/cases.jsonl"))
+    gm2 = load_cases(Path("out/gm2_budget/cases.jsonl"))
     sink.parent.mkdir(parents=True, exist_ok=True)
     with open(sink, "a") as f:
         for scene, a in gm1.items():

@@ -237,7 +237,7 @@ def _prepare(pos: int, scene_id: str, ctx: dict | None = None) -> dict:
                     np.asarray(v.cloud.points, np.float32), np.asarray(v.view.T_world_cam),
                     v.view.intrinsics, v.view.position)  # fmt: skip
     m = len(props)
-    scores, picks, grasps, own_props = {}, {}, {}, {}
+    scores, picks, grasps, own_keys = {}, {}, {}, {}
     proposed: dict[tuple[str, int], object] = {}  # (GM, per type) → its proposals, or why not
     for k, var in enumerate(variants):
         if var.gm is not None:  # its own proposals on the same view, e.g. V2 (GM2)
@@ -258,7 +258,7 @@ def _prepare(pos: int, scene_id: str, ctx: dict | None = None) -> dict:
                 picks[var.name] = {"index": None, "gm": var.gm, "hash": None, "score": None,
                                    "n_candidates": 0, "why": str(own)}  # fmt: skip
                 continue
-            own_props[var.name] = own
+            own_keys[var.name] = key
             s = np.asarray(var.score(case, own), np.float64).reshape(-1)
             top = int(order(s)[0])
             h = _hash(own.waypoints[top], own.grasp_type[top])
@@ -283,11 +283,11 @@ def _prepare(pos: int, scene_id: str, ctx: dict | None = None) -> dict:
                                "start_score": float(g.start_score)}  # fmt: skip
     sims = dict(zip(grasps, _simulate(scene_id, list(grasps.values())), strict=True))
     if cfg.paper_cases:
-        found = {"gm1": _any_success(scene_id, props, sims)}
-        for name, own in own_props.items():  # shared proposals: the search runs once
-            found[name] = _any_success(scene_id, own, sims)
+        gm1 = _any_success(scene_id, props, sims)
+        found = {key: _any_success(scene_id, proposed[key], sims) for key in set(own_keys.values())}
         for name, p in picks.items():  # an own GM that proposed nothing: no candidate
-            p["any_success"] = found.get(name, False) if "gm" in p else found["gm1"]
+            p["any_success"] = found[own_keys[name]] if name in own_keys else (
+                False if "gm" in p else gm1)  # fmt: skip
     return {"pos": pos, "scene": scene_id, "case_id": case.case_id, "view": v.view_id,
             "n_candidates": m, "grasp_type": props.grasp_type.astype(int).tolist(),
             "scores": scores, "picks": picks, "sims": sims, "waypoints": props.waypoints,
