@@ -15,9 +15,10 @@
 #    (DS1, DS12: the paper's V3 and V6 rows, with EM-G for EM1) and GM2's (G2_DS1, G2_DS12:
 #    V9-V11), with the paper's test cases.
 #
-# Each step resumes when re-run. On this project's 2-core machine: the stores ~35 min (the two
-# GMs' generations run side by side, one worker each), the EM-G trainings a minute each, the
-# EM1 trainings ~10 and ~25 min, each evaluation ~30 min.
+# The generations and the evaluations resume when re-run (the trainings start again). On this
+# project's 2-core machine: the stores ~35 min (the two GMs' generations side by side, one
+# worker each), the EM-G trainings a minute each, the EM1 trainings ~10 and ~25 min, each
+# evaluation ~30 min: about 2 h 10 min in all.
 set -euo pipefail
 OUT=${1:-out/ds12}
 WORKERS=${2:-2}
@@ -34,9 +35,10 @@ gen() {  # gen GM TRAIN_START TRAIN_STEP VAL_START VAL_STEP
   $DDG generate --out "$OUT/val" --split val --gm "$1" --no-record --scene-ids $(ids val 60 "$4" "$5")
 }
 gen gm1 0 6 0 2 > "$OUT/gen_gm1.log" 2>&1 &
+GM1_PID=$!
 sleep 20  # the two writers create the stores one after the other
 gen gm2 3 18 1 6 > "$OUT/gen_gm2.log" 2>&1
-wait
+wait "$GM1_PID"  # fails the script when the GM1 generation failed
 EMG=(--arch emg --views all --max-views 6 --epochs 30 --patience 5)
 $DDG train-em --data "$OUT/train" --val-data "$OUT/val" "${EMG[@]}" \
   --train-where "split = 'train' AND gm = 'GM1'" --val-where "split = 'val' AND gm = 'GM1'" \
