@@ -39,24 +39,24 @@ GM1_PID=$!
 sleep 20  # the two writers create the stores one after the other
 gen gm2 3 18 1 6 > "$OUT/gen_gm2.log" 2>&1
 wait "$GM1_PID"  # fails the script when the GM1 generation failed
-EMG=(--arch emg --views all --max-views 6 --epochs 30 --patience 5)
-$DDG train-em --data "$OUT/train" --val-data "$OUT/val" "${EMG[@]}" \
-  --train-where "split = 'train' AND gm = 'GM1'" --val-where "split = 'val' AND gm = 'GM1'" \
-  --out "$OUT/emg_ds1.safetensors"
-$DDG train-em --data "$OUT/train" --val-data "$OUT/val" "${EMG[@]}" \
-  --out "$OUT/emg_ds12.safetensors"
+train_both() {  # train_both STEM TRAIN-EM-ARGS...: STEM_ds1 on DS1 alone, STEM_ds12 on DS1 + DS2
+  local stem=$1
+  shift
+  $DDG train-em --data "$OUT/train" --val-data "$OUT/val" "$@" \
+    --train-where "split = 'train' AND gm = 'GM1'" --val-where "split = 'val' AND gm = 'GM1'" \
+    --out "$OUT/${stem}_ds1.safetensors"
+  $DDG train-em --data "$OUT/train" --val-data "$OUT/val" "$@" --out "$OUT/${stem}_ds12.safetensors"
+}
+train_both emg --arch emg --views all --max-views 6 --epochs 30 --patience 5
 $DDG eval-gea --n-cases 300 --full-cases 0 --gm2 --paper-cases --workers "$WORKERS" \
   --em DS1="$OUT/emg_ds1.safetensors" --em DS12="$OUT/emg_ds12.safetensors" \
   --gm2-em G2_DS1="$OUT/emg_ds1.safetensors" --gm2-em G2_DS12="$OUT/emg_ds12.safetensors" \
   --out "$OUT/eval"
 # 4. The paper's EM1 (lite, on the shipped pre-trained trunk, the shipped EM1 lite's recipe)
 #    trained the same two ways, ranking both GMs' candidates; the DS12 EM-Gs again, for pairs.
-E1=(--arch em1 --preset lite --views all --backbone-weights ddg/em/checkpoints/trunks/vgg16_lite.safetensors
-    --lr 0.001 --epochs 20 --patience 4)
-$DDG train-em --data "$OUT/train" --val-data "$OUT/val" "${E1[@]}" \
-  --train-where "split = 'train' AND gm = 'GM1'" --val-where "split = 'val' AND gm = 'GM1'" \
-  --out "$OUT/em1_ds1.safetensors"
-$DDG train-em --data "$OUT/train" --val-data "$OUT/val" "${E1[@]}" --out "$OUT/em1_ds12.safetensors"
+train_both em1 --arch em1 --preset lite --views all \
+  --backbone-weights ddg/em/checkpoints/trunks/vgg16_lite.safetensors --lr 0.001 --epochs 20 \
+  --patience 4
 $DDG eval-gea --n-cases 300 --full-cases 0 --gm2 --paper-cases --workers "$WORKERS" \
   --em E1_DS1="$OUT/em1_ds1.safetensors" --em E1_DS12="$OUT/em1_ds12.safetensors" \
   --em DS12="$OUT/emg_ds12.safetensors" \
