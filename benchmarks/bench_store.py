@@ -11,8 +11,12 @@ a baseline measured in the same run:
   (goal ≤ 0.1 s), on the per-scene groups before compaction and on the merged groups after;
 * the same grasp reads through zarr and DuckDB alone (the readers before the direct chunk
   reads and index point lookups of ``ddg.data._chunks`` / ``_locate``), on the same store;
-* ``compact`` itself: its time and the files under ``arrays/`` before, after, and after the
-  prune of the retired groups.
+* ``compact`` itself: its time, the files under ``arrays/`` before and after, and the peak
+  extra disk it took (free disk sampled every 0.2 s). By default it runs bounded
+  (``compact(bounded=True, prune_older_than=0)``: one batch of ``--array-scenes`` scenes merged,
+  swapped in and its old groups pruned before the next), so a store as large as the free disk
+  can be compacted; ``--no-prune`` merges everything first and keeps the retired groups (the
+  extra disk is then a copy of the store).
 
     .venv/bin/python benchmarks/store_builder.py --root out/bench_store_real   # first
     .venv/bin/python benchmarks/bench_store.py [--root out/bench_store_real] [--no-prune]
@@ -25,7 +29,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import shutil
 import statistics
+import threading
 import time
 from pathlib import Path
 
@@ -70,6 +76,26 @@ def bundle(ds: Dataset, scene_id: str):
     return SceneBundle(ds, scene_id)
 
 
+@contextlib.contextmanager
+def disk_peak(path: Path, every_s: float = 0.2):
+    """Yields a dict whose "peak" becomes the most disk taken under ``path``'s file system
+    since entry (free disk at entry minus the lowest free disk seen), in bytes."""
+    start = shutil.disk_usage(path).free
+    out, stop = {"peak": 0}, threading.Event()
+
+    def sample():
+        while not stop.wait(every_s):
+            out["peak"] = max(out["peak"], start - shutil.disk_usage(path).free)
+
+    t = threading.Thread(target=sample, daemon=True)
+    t.start()
+    try:
+        yield out
+    finally:
+        stop.set()
+        t.join()
+
+
 def files_under(path: Path) -> int:
     return sum(len(f) for _, _, f in os.walk(path))
 
@@ -109,7 +135,10 @@ def arrays_timings(ds: Dataset, seed: int) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", type=Path, default=Path("out/bench_store_real"))
-    ap.add_argument("--no-prune", action="store_true", help="keep the retired groups")
+    ap.add_argument(
+        "--no-prune", action="store_true", help="merge all batches first, keep the retired groups"
+    )
+    ap.add_argument("--array-scenes", type=int, default=1024, help="scenes per merged group")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     if not (args.root / "meta" / "info.json").is_file():
@@ -142,29 +171,37 @@ def main() -> None:
             f"one scene's bundle {before[1] * 1000:.1f} ms",
             flush=True,
         )
-        t0 = time.perf_counter()
-        out = compact(
-            args.root,
-            progress=lambda s: (
-                print("  " + s, flush=True) if "batch" in s or "index" in s else None
-            ),
+        size = sum(
+            os.stat(os.path.join(d, f)).st_size for d, _, fs in os.walk(args.root) for f in fs
         )
+        bounded = not args.no_prune
+        t0 = time.perf_counter()
+        with disk_peak(args.root) as disk:
+            out = compact(
+                args.root,
+                array_scenes=args.array_scenes,
+                bounded=bounded,
+                prune_older_than=0 if bounded else None,
+                progress=lambda s: (
+                    print("  " + s, flush=True) if "batch" in s or "index" in s else None
+                ),
+            )
         t_compact = time.perf_counter() - t0
         print(
-            f"compact: {t_compact:.1f} s ({n_scenes / t_compact:.0f} scenes/s); index files "
+            f"compact ({'bounded, each batch pruned' if bounded else 'retired groups kept'}): "
+            f"{t_compact:.1f} s ({n_scenes / t_compact:.0f} scenes/s); index files "
             f"{out['before']} → {out['after']}; array groups {out['arrays_before']:,} → "
             f"{out['arrays_after']}; files under arrays/ {out['files_before']:,} → "
-            f"{out['files_after']:,} with the retired groups kept",
+            f"{out['files_after']:,}; peak extra disk {disk['peak'] / 1e9:.2f} GB for a "
+            f"{size / 1e9:.2f} GB store ({disk['peak'] / size:.3f}×)",
             flush=True,
         )
-        if not args.no_prune:
-            t0 = time.perf_counter()
-            pruned = compact(args.root, prune_older_than=0)["pruned"]
-            print(
-                f"prune: {pruned:,} retired groups removed in {time.perf_counter() - t0:.1f} s; "
-                f"files under arrays/ now {files_under(args.root / 'arrays'):,}",
-                flush=True,
-            )
+        print(
+            f"  {out['pruned']:,} retired groups pruned; files under arrays/ now "
+            f"{files_under(args.root / 'arrays'):,}"
+            + (" (--no-prune: the retired groups are kept)" if args.no_prune else ""),
+            flush=True,
+        )
     files = ds.query.files("grasps")
 
     def scan():

@@ -10,8 +10,10 @@ from the demo store's own views (clouds jittered by 0.1 mm), so they compress li
 Resumable and parallel: ``--workers`` processes each own a ``DatasetWriter`` over disjoint scene
 indices (the store takes concurrent writers; a scene is one atomic shard) and skip committed
 scenes, so a re-run continues where the last one stopped. It stops at ``--scenes``, after
-``--minutes``, or when free disk would fall below ``--min-free-gb`` plus the store's own size
-(room for the merged copy that array compaction writes before the old groups are pruned).
+``--minutes``, or when free disk would fall below ``--min-free-gb`` plus one compaction batch
+of ``--batch-scenes`` scenes: ``bench_store.py`` compacts batch by batch, pruning each batch's
+old groups before it writes the next (``compact(bounded=True)``), so that is all the extra
+disk it needs.
 
     .venv/bin/python benchmarks/store_builder.py --root out/bench_store_real --scenes 20000 \
         --workers 2 --minutes 30
@@ -132,16 +134,18 @@ def _worker(root: str, worker: int, workers: int, n: int, deadline: float, budge
     q.put(None)
 
 
-def build(root: Path, n: int, workers: int, minutes: float, min_free_gb: float) -> None:
+def build(
+    root: Path, n: int, workers: int, minutes: float, min_free_gb: float, batch_scenes: int
+) -> None:
     root.mkdir(parents=True, exist_ok=True)
     DatasetWriter(root, orphan_age_s=3600.0, generation={"benchmark": "store_builder"}).close()
     have = Dataset.open(root).count_scenes()
     size = _dir_bytes(root)
     free = shutil.disk_usage(root).free
     per_scene = size / have if have else 3.4e6
-    # stop when what is left would not hold the merged copy of the store plus the reserve
-    room = (free - min_free_gb * 1e9 - size) / 2
-    stop_free = int(free - max(0.0, room))
+    # stop when what is left would not hold one merged compaction batch plus the reserve
+    stop_free = int(min_free_gb * 1e9 + batch_scenes * per_scene)
+    room = free - stop_free
     print(
         f"{root}: {have:,} scenes committed ({size / 1e9:.2f} GB); free {free / 1e9:.1f} GB; "
         f"room for ~{max(0, int(room / per_scene)):,} more scenes; target {n:,}",
@@ -211,11 +215,16 @@ def main() -> None:
     ap.add_argument("--scenes", type=int, default=20_000)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--minutes", type=float, default=30.0)
-    ap.add_argument("--min-free-gb", type=float, default=30.0)
+    ap.add_argument("--min-free-gb", type=float, default=3.0)
+    ap.add_argument(
+        "--batch-scenes", type=int, default=1024, help="bench_store.py's compaction batch"
+    )
     ap.add_argument("--measure", action="store_true", help="only compare per-scene sizes")
     args = ap.parse_args()
     if not args.measure:
-        build(args.root, args.scenes, args.workers, args.minutes, args.min_free_gb)
+        build(
+            args.root, args.scenes, args.workers, args.minutes, args.min_free_gb, args.batch_scenes
+        )
     measure(args.root)
 
 

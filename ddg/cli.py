@@ -23,7 +23,7 @@ from ddg._commands.propose import Propose
 from ddg._commands.record import Record
 from ddg._commands.scene import SceneCommand
 from ddg._commands.simulate import Simulate
-from ddg._commands.store import ExportDdg, ImportDdg, Query, Stats
+from ddg._commands.store import Compact, ExportDdg, ImportDdg, Query, Stats
 from ddg._commands.train_em import TrainEm
 from ddg.errors import DdgError
 
@@ -45,6 +45,7 @@ Command = Union[  # noqa: UP007 (tyro reads the Annotated members of a typing.Un
     Annotated[Simulate, tyro.conf.subcommand("simulate")],
     Annotated[Stats, tyro.conf.subcommand("stats")],
     Annotated[Query, tyro.conf.subcommand("query")],
+    Annotated[Compact, tyro.conf.subcommand("compact")],
     Annotated[ImportDdg, tyro.conf.subcommand("import-ddg")],
     Annotated[ExportDdg, tyro.conf.subcommand("export-ddg")],
     Annotated[TrainEm, tyro.conf.subcommand("train-em")],

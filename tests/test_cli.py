@@ -27,6 +27,7 @@ SUBCOMMANDS = [
     ["train-em"],
     ["stats"],
     ["query"],
+    ["compact"],
     ["import-ddg"],
     ["export-ddg"],
 ]
@@ -208,6 +209,31 @@ def test_export_then_import_keeps_the_grasps(small_store, tmp_path, capsys):
     imported = run_json(["import-ddg", str(out), str(tmp_path / "back")], capsys)
     assert imported["grasps"] == exported["grasps"] > 0
     assert imported["scenes"] == 3
+
+
+def test_compact_bounded_merges_and_prunes_keeping_every_grasp(small_store, tmp_path, capsys):
+    import shutil
+
+    from ddg.data import Dataset
+
+    root = tmp_path / "s"
+    shutil.copytree(small_store, root)
+    with Dataset.open(root) as ds:
+        before = {g: ds.grasp_arrays(g)["traj_world"] for g in ds.grasps().column("grasp_id")}
+    argv = ["compact", str(root), "--array-scenes", "2", "--bounded", "--prune-after", "0"]
+    out = run_json([*argv, "--json"], capsys)
+    assert (out["arrays_before"], out["arrays_after"], out["pruned"]) == (3, 1, 3)
+    assert len(list((root / "arrays").glob("*.zarr"))) == 1
+    with Dataset.open(root) as ds:
+        for g, traj in before.items():
+            np.testing.assert_array_equal(ds.grasp_arrays(g.as_py())["traj_world"], traj)
+    assert main(argv) == 0
+    assert "array groups 1 → 1" in capsys.readouterr().out
+
+
+def test_compact_of_a_missing_store_names_it(tmp_path, capsys):
+    assert main(["compact", str(tmp_path / "nothing")]) == 2
+    assert "nothing" in capsys.readouterr().err
 
 
 def test_stats_of_a_missing_store_names_it(tmp_path, capsys):

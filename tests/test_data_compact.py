@@ -203,6 +203,56 @@ def test_crash_while_writing_a_merged_group_leaves_only_a_temporary(store, monke
     _assert_same(before, _snapshot(Dataset.open(store)))
 
 
+def _groups(root) -> list[str]:
+    return sorted(p.name for p in (root / "arrays").glob("*.zarr"))
+
+
+def test_bounded_compaction_prunes_each_batch_before_it_writes_the_next(store, monkeypatch):
+    before = _snapshot(Dataset.open(store))
+    seen = []
+    real = compact_mod.merge_groups
+
+    def spy(layout, members, progress=None):
+        seen.append(_groups(store))
+        return real(layout, members, progress)
+
+    monkeypatch.setattr(compact_mod, "merge_groups", spy)
+    out = compact(store, array_scenes=4, bounded=True, prune_older_than=0)
+    assert len(seen) == 2 and out["arrays_after"] == 2 and out["pruned"] == N_SCENES + 1
+    # when the second batch starts, the first batch's old groups are already gone
+    first = set(seen[0]) - set(seen[1])
+    assert len(first) >= 2 and sum(g.startswith("m-") for g in seen[1]) == 1
+    assert len(_groups(store)) == 2
+    _assert_same(before, _snapshot(Dataset.open(store)))
+    listing = sorted(p.relative_to(store) for p in store.rglob("*"))
+    again = compact(store, array_scenes=4, bounded=True, prune_older_than=0)
+    assert again["arrays_after"] == 2 and again["pruned"] == 0
+    assert sorted(p.relative_to(store) for p in store.rglob("*")) == listing
+
+
+def test_bounded_compaction_killed_after_a_batch_resumes_from_the_next(store, monkeypatch):
+    before = _snapshot(Dataset.open(store))
+    real, calls = compact_mod.merge_groups, []
+
+    def crash_second(layout, members, progress=None):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt("killed")
+        return real(layout, members, progress)
+
+    monkeypatch.setattr(compact_mod, "merge_groups", crash_second)
+    with pytest.raises(KeyboardInterrupt):
+        compact(store, array_scenes=4, bounded=True, prune_older_than=0)
+    ds = Dataset.open(store)
+    shards = set(ds.scenes(columns=["array_shard"]).column(0).to_pylist())
+    assert sum(s.startswith("m-") for s in shards) == 1  # the first batch is swapped in
+    _assert_same(before, _snapshot(ds))
+    monkeypatch.undo()
+    assert compact(store, array_scenes=4, bounded=True, prune_older_than=0)["arrays_after"] == 2
+    assert len(_groups(store)) == 2
+    _assert_same(before, _snapshot(Dataset.open(store)))
+
+
 def test_prune_keeps_recently_retired_groups(store):
     compact(store, array_scenes=4)
     assert compact(store, array_scenes=4, prune_older_than=3600)["pruned"] == 0

@@ -1,4 +1,5 @@
-"""Dataset commands: ``ddg stats``, ``ddg query``, ``ddg import-ddg``, ``ddg export-ddg``."""
+"""Dataset commands: ``ddg stats``, ``ddg query``, ``ddg compact``, ``ddg import-ddg``,
+``ddg export-ddg``."""
 
 from __future__ import annotations
 
@@ -58,6 +59,57 @@ class Query:
         with Dataset.open(self.root) as ds:
             total = ds.count(self.where)
         print(f"{len(rows)} of {total} matching grasps (offset {self.offset})")
+        return 0
+
+
+@dataclasses.dataclass
+class Compact:
+    """Merge a store's many small index files and per-scene array groups into a few large ones.
+
+    Readers keep working throughout; an interrupted run is finished by running it again. The old
+    array groups are kept (listed under index/retired/) until --prune-after deletes them."""
+
+    root: Positional[Path]
+    """The store directory."""
+    target_rows: int = 1_000_000
+    """Grasps per merged index file."""
+    array_scenes: int = 2048
+    """Scenes per merged array group (2048 scenes ≈ 7 GB)."""
+    index_only: bool = False
+    """Merge the index files only; the array groups stay as they are."""
+    prune_after: float | None = None
+    """Delete old array groups retired at least this many seconds ago (0: all of them; only when
+    no reader that opened the store before this run still reads it). Default: keep them."""
+    bounded: bool = False
+    """Merge, swap in and (with --prune-after) prune one array batch at a time, so the extra disk
+    is one batch of --array-scenes scenes instead of a copy of the store."""
+    json: bool = False
+    """Print the counts as JSON."""
+
+    def run(self) -> int:
+        import time
+
+        from ddg.data import compact
+
+        t0 = time.perf_counter()
+        out = compact(
+            self.root,
+            self.target_rows,
+            arrays=not self.index_only,
+            array_scenes=self.array_scenes,
+            prune_older_than=self.prune_after,
+            bounded=self.bounded,
+            progress=None if self.json else (lambda line: print(f"  {line}", flush=True)),
+        )
+        if self.json:
+            emit_json(out)
+            return 0
+        print(
+            f"compacted {self.root} in {time.perf_counter() - t0:.1f} s: index files "
+            f"{out['before']:,} → {out['after']:,}; array groups {out['arrays_before']:,} → "
+            f"{out['arrays_after']:,}; files under arrays/ {out['files_before']:,} → "
+            f"{out['files_after']:,}; {out['pruned']:,} retired groups pruned"
+        )
         return 0
 
 

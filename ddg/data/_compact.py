@@ -19,6 +19,12 @@ One call does, under ``index/.compact.lock``:
    before the swap — a ``Dataset`` mid-call, a training job's cached shard list — keeps
    reading until the caller decides it is safe.
 
+**Bounded** (``bounded=True``): steps 1–4 run once per array batch instead of once in all,
+so a batch's old groups are retired (and, with ``prune_older_than``, deleted) before the next
+batch is written. The extra disk a compaction needs is then one merged batch (about
+``array_scenes`` × 3.3 MB) instead of a copy of the whole store — what a store near the paper's
+2.4M grasps (~80 GB) needs on one disk — at the cost of one index rewrite per batch.
+
 A crash at any moment leaves a readable store: readers see the old index and old groups, or
 the new ones, per index shard. A re-run first completes the merges whose manifests are still
 pending (their groups exist, complete, under a deterministic name), then plans new ones;
@@ -193,8 +199,11 @@ def _plan(ref: dict[str, tuple[int, int]], busy: set[str], array_scenes: int) ->
     return [b for b in batches if len(b) >= 2]
 
 
-def _compact_arrays(layout: lay.Layout, query: IndexQuery, array_scenes: int, progress) -> dict:
-    """Steps 1 of the module docstring; returns the remap {old group: (new, offsets)}."""
+def _compact_arrays(
+    layout: lay.Layout, query: IndexQuery, array_scenes: int, progress, limit: int | None = None
+) -> dict:
+    """Step 1 of the module docstring for all batches, or the first ``limit`` of them (pending
+    ones first); returns the remap {old group: (new, offsets)}."""
     for p in layout.arrays_dir.glob(f"m-*{lay._TMP}*"):  # half-written groups of a dead run
         lay.remove(p)
     ref = _referenced(query)
@@ -203,11 +212,15 @@ def _compact_arrays(layout: lay.Layout, query: IndexQuery, array_scenes: int, pr
     batches = [(m, r["members"]) for m, r in pending.items()]
     busy = {s for _, members in batches for s in members} | set(pending)
     batches += [(None, b) for b in _plan(ref, busy, array_scenes)]
+    n_batches = len(batches)
+    if limit is not None:
+        batches = batches[:limit]
     remap: dict[str, tuple[str, dict]] = {}
     for k, (known, names) in enumerate(batches):
         members = [inspect_member(layout, s) for s in names]
         if known is None and progress:
-            progress(f"array batch {k + 1}/{len(batches)}: {len(names)} groups")
+            of = f" of {n_batches} left" if limit is not None else f"/{n_batches}"
+            progress(f"array batch {k + 1}{of}: {len(names)} groups")
         name = merge_groups(layout, members, progress)
         if known is None:
             manifest = {"members": names, "retired_at": None}
@@ -244,6 +257,36 @@ def _count_files(path: Path) -> int:
     return sum(len(files) for _, _, files in os.walk(path))
 
 
+def _swap_index(layout: lay.Layout, target_rows: int, remap: dict, progress) -> list[str]:
+    """Step 2 of the module docstring; returns the index shards after it."""
+    shards = layout.committed_shards()
+    committed = set(shards) | layout.superseded(set(shards))
+    groups: list[list[str]] = [[]]
+    size = 0
+    for s in shards:
+        n = _rows(layout.grasps_file(s))
+        if groups[-1] and size + n > target_rows:
+            groups.append([])
+            size = 0
+        groups[-1].append(s)
+        size += n
+    out = []
+    for g in groups:
+        moved = remap and any(
+            pc.any(pc.is_in(pq.read_table(layout.scenes_file(s), columns=["array_shard"])
+                   ["array_shard"], value_set=pa.array(list(remap)))).as_py()
+            for s in g
+        )  # fmt: skip
+        if len(g) < 2 and not moved:
+            out.extend(g)
+            continue
+        dead = layout.superseded(set(g)) & committed
+        out.append(_merge(layout, g, dead, remap if moved else {}))
+        if progress:
+            progress(f"index shard {len(out)}/{len(groups)} committed")
+    return out
+
+
 def compact(
     root: str | os.PathLike,
     target_rows: int = 1_000_000,
@@ -251,6 +294,7 @@ def compact(
     arrays: bool = True,
     array_scenes: int = 2048,
     prune_older_than: float | None = None,
+    bounded: bool = False,
     progress=None,
 ) -> dict:
     """Merge index shards into files of about ``target_rows`` grasps and (``arrays``) the
@@ -265,6 +309,8 @@ def compact(
         array_scenes: scenes per merged array group (2048 × ~3 MB ≈ 6 GB, ~1,000 files).
         prune_older_than: delete array groups retired at least this many seconds ago (0: all
             retired ones); None keeps them.
+        bounded: one array batch per index swap, retired (and pruned) before the next is
+            written, so the extra disk is one batch, not a copy of the store (module docstring).
         progress: optional ``callable(str)`` for progress lines.
 
     Returns {"before", "after"} index files, {"arrays_before", "arrays_after"} array groups
@@ -283,36 +329,19 @@ def compact(
     try:
         files_before = _count_files(layout.arrays_dir)
         arrays_before = len(_referenced(query))
-        remap = _compact_arrays(layout, query, array_scenes, progress) if arrays else {}
-        shards = layout.committed_shards()
-        committed = set(shards) | layout.superseded(set(shards))
-        groups: list[list[str]] = [[]]
-        size = 0
-        for s in shards:
-            n = _rows(layout.grasps_file(s))
-            if groups[-1] and size + n > target_rows:
-                groups.append([])
-                size = 0
-            groups[-1].append(s)
-            size += n
-        out = []
-        for g in groups:
-            moved = remap and any(
-                pc.any(pc.is_in(pq.read_table(layout.scenes_file(s), columns=["array_shard"])
-                       ["array_shard"], value_set=pa.array(list(remap)))).as_py()
-                for s in g
-            )  # fmt: skip
-            if len(g) < 2 and not moved:
-                out.extend(g)
-                continue
-            dead = layout.superseded(set(g)) & committed
-            out.append(_merge(layout, g, dead, remap if moved else {}))
-            if progress:
-                progress(f"index shard {len(out)}/{len(groups)} committed")
-        _retire(layout, query)
-        pruned = 0 if prune_older_than is None else _prune(layout, query, float(prune_older_than))
+        index_before = len(layout.committed_shards())
+        pruned = 0
+        while True:
+            limit = 1 if bounded else None
+            remap = _compact_arrays(layout, query, array_scenes, progress, limit) if arrays else {}
+            out = _swap_index(layout, target_rows, remap, progress)
+            _retire(layout, query)
+            if prune_older_than is not None:
+                pruned += _prune(layout, query, float(prune_older_than))
+            if not (bounded and remap):
+                break
         return {
-            "before": len(shards),
+            "before": index_before,
             "after": len(out),
             "arrays_before": arrays_before,
             "arrays_after": len(_referenced(query)),
