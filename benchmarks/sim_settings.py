@@ -15,7 +15,10 @@ default; this script is the record of why (see the issue's note). Measured (2-co
 the 2.5 ms step is 1.20× (1.25× with the shorter rest exit) but agrees with the settings before
 issue #16 on 97.9 % of the 482 grasps (98.1 % with today's), below the 98 % rule; the CCD
 settings are 0.98–1.02× on 160 grasps (the constraint solve, not the narrow phase, is most of a
-step: MuJoCo's timers give it 48 %, the narrow phase 28 %).
+step: MuJoCo's timers give it 48 %, the narrow phase 28 %). Fewer constraint rows per contact
+change nothing either (200 grasps): frictionless finger–finger contacts 1.00× (4 % cheaper
+steps, 4 % more of them; 98.0 % agreement), no torsional friction on the table and the stand
+0.99× (99.0 %).
 
 Run: ``.venv/bin/python benchmarks/sim_settings.py [--limit N] [--only ccd]`` (about 3
 CPU-minutes at 482).
@@ -45,8 +48,45 @@ CANDIDATES = {
     "ccd tolerance 1e-4": ({"ccd_tolerance": 1e-4}, TrialConfig()),
     "ccd 1e-4, 10 ccd iterations": ({"ccd_tolerance": 1e-4, "ccd_iterations": 10}, TrialConfig()),
     "tolerance 1e-6, ccd 1e-4": ({"tolerance": 1e-6, "ccd_tolerance": 1e-4}, TrialConfig()),
+    "finger-finger condim 1": ({"condim:hand": 1}, TrialConfig()),
+    "table and stand condim 3": ({"condim:support": 3}, TrialConfig()),
 }
-"""Name → (MuJoCo option overrides, trial settings)."""
+"""Name → (MuJoCo option overrides, trial settings). ``condim:hand`` sets the hand geoms'
+contact dimensionality, which only hand–hand contacts use (the object's priority 1 and the
+table's and stand's priority 2 give theirs to every contact with the hand): 1 makes
+finger–finger contacts frictionless, 1 constraint row instead of 4. ``condim:support`` sets the
+table's and the stand's (no torsional friction on the supports, 3 rows instead of 4)."""
+
+
+def _condim_geoms(sm, which: str) -> np.ndarray:
+    if which == "hand":
+        return np.flatnonzero(sm.hand_geom_mask)
+    stand = [b for b in range(sm.model.nbody) if sm.model.body(b).name == "fixture"]
+    return np.flatnonzero(
+        (np.arange(sm.model.ngeom) == sm.table_geom) | np.isin(sm.model.geom_bodyid, stand)
+    )
+
+
+def _apply(sm, opts: dict) -> dict:
+    """Set ``opts`` on the (cached, shared) model; returns what restores it."""
+    saved = {}
+    for k, v in opts.items():
+        if k.startswith("condim:"):
+            g = _condim_geoms(sm, k.split(":")[1])
+            saved[k] = (g, sm.model.geom_condim[g].copy())
+            sm.model.geom_condim[g] = v
+        else:
+            saved[k] = getattr(sm.model.opt, k)
+            setattr(sm.model.opt, k, v)
+    return saved
+
+
+def _restore(sm, saved: dict) -> None:
+    for k, v in saved.items():
+        if k.startswith("condim:"):
+            sm.model.geom_condim[v[0]] = v[1]
+        else:
+            setattr(sm.model.opt, k, v)
 
 
 def main() -> None:
@@ -67,16 +107,13 @@ def main() -> None:
         scene = scenes[str(ref["scene"][i])]
         for name, (opts, cfg) in settings.items():
             sm = model_for_scene(scene, config=cfg)
-            saved = {k: getattr(sm.model.opt, k) for k in opts}
-            for k, v in opts.items():
-                setattr(sm.model.opt, k, v)
+            saved = _apply(sm, opts)
             try:
                 t = time.process_time()
                 r = simulate(sm, ref["waypoints"][i], cfg)
                 cpu[name] += time.process_time() - t
             finally:
-                for k, v in saved.items():
-                    setattr(sm.model.opt, k, v)
+                _restore(sm, saved)
             steps[name] += r.n_steps
             causes[name].append(r.cause or r.outcome)
     n = len(idx)
