@@ -117,12 +117,14 @@ def _dir_bytes(path: Path) -> int:
     return total
 
 
-def _worker(root: str, worker: int, workers: int, n: int, deadline: float, budget: int, q):
+def _worker(root: str, worker: int, workers: int, n: int, deadline: float, budget: int, q, parent):
     tpl = templates()
     w = DatasetWriter(root, orphan_age_s=3600.0, generation={"benchmark": "store_builder"})
     written = 0
     for i in range(worker, n, workers):
         if time.time() > deadline or shutil.disk_usage(root).free < budget:
+            break
+        if os.getppid() != parent:  # the builder was killed: stop between scenes, not after
             break
         kw = scene_inputs(i, tpl)
         if w.has_scene(kw["scene"].scene_id):
@@ -155,7 +157,10 @@ def build(
     q: mp.Queue = mp.get_context("spawn").Queue()
     ctx = mp.get_context("spawn")
     procs = [
-        ctx.Process(target=_worker, args=(str(root), k, workers, n, deadline, stop_free, q))
+        ctx.Process(
+            target=_worker,
+            args=(str(root), k, workers, n, deadline, stop_free, q, os.getpid()),
+        )
         for k in range(workers)
     ]
     for p in procs:
