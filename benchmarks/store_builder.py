@@ -13,7 +13,10 @@ scenes, so a re-run continues where the last one stopped. It stops at ``--scenes
 ``--minutes``, or when free disk would fall below ``--min-free-gb`` plus one compaction batch
 of ``--batch-scenes`` scenes: ``bench_store.py`` compacts batch by batch, pruning each batch's
 old groups before it writes the next (``compact(bounded=True)``), so that is all the extra
-disk it needs.
+disk it needs. Before compaction a scene's ~58 small files take ~3.9 MB of disk for 3.35 MB of
+data; compacted, ~3.35 MB. So when the disk fills first, compact the store
+(``ddg compact ROOT --bounded --prune-after 0``) and run the builder again: it appends the
+missing scenes as new per-scene groups.
 
     .venv/bin/python benchmarks/store_builder.py --root out/bench_store_real --scenes 20000 \
         --workers 2 --minutes 30
@@ -106,14 +109,17 @@ def scene_inputs(index: int, tpl, seed: int = 0) -> dict:
     return kw
 
 
-def _dir_bytes(path: Path) -> int:
+def _dir_bytes(path: Path, on_disk: bool = False) -> int:
+    """Bytes of the files under ``path``: their sizes, or (``on_disk``) the blocks they take,
+    which for ~58 small files a scene is ~15 % more."""
     total = 0
     for dirpath, _, names in os.walk(path):
         for n in names:
             try:
-                total += os.stat(os.path.join(dirpath, n)).st_size
+                st = os.stat(os.path.join(dirpath, n))
             except FileNotFoundError:
-                pass
+                continue
+            total += st.st_blocks * 512 if on_disk else st.st_size
     return total
 
 
@@ -142,14 +148,15 @@ def build(
     root.mkdir(parents=True, exist_ok=True)
     DatasetWriter(root, orphan_age_s=3600.0, generation={"benchmark": "store_builder"}).close()
     have = Dataset.open(root).count_scenes()
-    size = _dir_bytes(root)
+    size = _dir_bytes(root, on_disk=True)
     free = shutil.disk_usage(root).free
-    per_scene = size / have if have else 3.4e6
+    per_scene = size / have if have else 3.9e6  # on disk, before compaction
     # stop when what is left would not hold one merged compaction batch plus the reserve
     stop_free = int(min_free_gb * 1e9 + batch_scenes * per_scene)
     room = free - stop_free
     print(
-        f"{root}: {have:,} scenes committed ({size / 1e9:.2f} GB); free {free / 1e9:.1f} GB; "
+        f"{root}: {have:,} scenes committed ({size / 1e9:.2f} GB on disk); free "
+        f"{free / 1e9:.1f} GB; "
         f"room for ~{max(0, int(room / per_scene)):,} more scenes; target {n:,}",
         flush=True,
     )
@@ -195,10 +202,11 @@ def build(
         if p.exitcode:
             raise SystemExit(f"a builder worker failed (exit code {p.exitcode})")
     counts = DatasetWriter(root, orphan_age_s=3600.0).close()
-    size = _dir_bytes(root)
+    size, disk = _dir_bytes(root), _dir_bytes(root, on_disk=True)
     print(
         f"done: {counts['scenes']:,} scenes, {counts['grasps']:,} grasps, {size / 1e9:.2f} GB "
-        f"({size / max(1, counts['scenes']) / 1e6:.2f} MB/scene) in {time.time() - t0:.0f} s",
+        f"({size / max(1, counts['scenes']) / 1e6:.2f} MB/scene; {disk / 1e9:.2f} GB on disk) "
+        f"in {time.time() - t0:.0f} s",
         flush=True,
     )
 

@@ -219,8 +219,10 @@ def _compact_arrays(
     for k, (known, names) in enumerate(batches):
         members = [inspect_member(layout, s) for s in names]
         if known is None and progress:
-            of = f" of {n_batches} left" if limit is not None else f"/{n_batches}"
-            progress(f"array batch {k + 1}{of}: {len(names)} groups")
+            if limit is None:
+                progress(f"array batch {k + 1}/{n_batches}: {len(names)} groups")
+            else:
+                progress(f"array batch of {len(names)} groups ({n_batches} batches to go)")
         name = merge_groups(layout, members, progress)
         if known is None:
             manifest = {"members": names, "retired_at": None}
