@@ -22,6 +22,12 @@ a baseline measured in the same run:
     .venv/bin/python benchmarks/bench_store.py [--root out/bench_store_real] [--no-prune]
 
 A store that is already compacted is measured as is (the before figures are then skipped).
+
+Measured on this project's 2-core machine, on a 20,000-scene store (2M grasps, 66.5 GB; built
+to 18,496 scenes, when the disk was full, compacted, then extended to 20,000 and compacted
+again, ``--array-scenes 1024``): count 34 ms, page 40 ms, one grasp's arrays 16 ms (28 ms from
+the per-scene groups), one scene's bundle 58 ms (67 ms); compaction 1,070,980 → 6,199 files in
+2,137 s with at most 3.45 GB of extra disk, then the 1,504 new scenes in 175 s.
 """
 
 from __future__ import annotations

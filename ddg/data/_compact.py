@@ -222,7 +222,7 @@ def _compact_arrays(
             if limit is None:
                 progress(f"array batch {k + 1}/{n_batches}: {len(names)} groups")
             else:
-                progress(f"array batch of {len(names)} groups ({n_batches} batches to go)")
+                progress(f"array batch of {len(names)} groups ({n_batches - 1} more after it)")
         name = merge_groups(layout, members, progress)
         if known is None:
             manifest = {"members": names, "retired_at": None}
