@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from ddg.data import Dataset, DatasetWriter
-from ddg.data._synthetic import synthetic_scene
+from ddg.data._synthetic import synthetic_scene, synthetic_scene_id
 from ddg.sim import TrialRecording
 
 DEMO = Path(__file__).resolve().parents[1] / "data" / "demo"
@@ -110,10 +110,12 @@ def scene_inputs(index: int, tpl, seed: int = 0) -> dict:
 
 
 def _dir_bytes(path: Path, on_disk: bool = False) -> int:
-    """Bytes of the files under ``path``: their sizes, or (``on_disk``) the blocks they take,
-    which for ~58 small files a scene is ~15 % more."""
+    """Bytes of the files under ``path``: their sizes, or (``on_disk``) the blocks they and
+    their folders take, which for a scene's ~58 small files in ~50 folders is ~15 % more."""
     total = 0
     for dirpath, _, names in os.walk(path):
+        if on_disk:
+            total += os.stat(dirpath).st_blocks * 512
         for n in names:
             try:
                 st = os.stat(os.path.join(dirpath, n))
@@ -132,10 +134,9 @@ def _worker(root: str, worker: int, workers: int, n: int, deadline: float, budge
             break
         if os.getppid() != parent:  # the builder was killed: stop between scenes, not after
             break
-        kw = scene_inputs(i, tpl)
-        if w.has_scene(kw["scene"].scene_id):
+        if w.has_scene(synthetic_scene_id(i)):  # before building it: a resume skips fast
             continue
-        w.write_scene(**kw)
+        w.write_scene(**scene_inputs(i, tpl))
         written += 1
         q.put(1)
     w.close()

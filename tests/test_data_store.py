@@ -10,7 +10,7 @@ import pytest
 
 from ddg.data import Dataset, DatasetWriter, GraspRecord, compact
 from ddg.data import _writer as writer_mod
-from ddg.data._synthetic import synthetic_batch, synthetic_scene
+from ddg.data._synthetic import synthetic_batch, synthetic_scene, synthetic_scene_id
 from ddg.errors import DatasetError
 
 
@@ -213,3 +213,8 @@ def test_bad_inputs_name_the_scene(tmp_path):
     with pytest.raises(DatasetError, match="views"):
         w.write_scene(**{**kw, "grasps": bad})
     assert Dataset.open(tmp_path / "s").count() == 0
+
+
+def test_synthetic_scene_id_is_the_built_scenes_id():
+    for i in (0, 1, 293, 294, 18_495):
+        assert synthetic_scene_id(i) == synthetic_scene(i, n_grasps=1, n_views=1)["scene"].scene_id

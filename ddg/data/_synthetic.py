@@ -18,7 +18,7 @@ from ddg.scene import Scene
 from ddg.sensing import CARMINE_1_09, EM_SIZE, View, look_at
 from ddg.sim import CAUSES, TrialRecording
 
-__all__ = ["synthetic_batch", "synthetic_recording", "synthetic_scene"]
+__all__ = ["synthetic_batch", "synthetic_recording", "synthetic_scene", "synthetic_scene_id"]
 
 _OUTCOMES = np.array(["success", "failure", "collided"])
 _P_OUTCOME = np.array([0.45, 0.51, 0.04])
@@ -72,6 +72,11 @@ def _outcomes(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]
     return outcome, cause
 
 
+def synthetic_scene_id(index: int) -> str:
+    """The scene id of ``synthetic_scene(index)``, without building the scene."""
+    return f"{library_specs()[index % 294].object_id}-{1000 + index}"
+
+
 def synthetic_scene(
     index: int,
     n_grasps: int = 12,
@@ -85,7 +90,7 @@ def synthetic_scene(
     rng = np.random.default_rng([seed, index])
     spec = library_specs()[index % 294]
     scene = Scene(
-        scene_id=f"{spec.object_id}-{1000 + index}",
+        scene_id=synthetic_scene_id(index),
         object_id=spec.object_id,
         cls=spec.cls,
         split=spec.split,
