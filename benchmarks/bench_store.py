@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
+from store_builder import dir_bytes
 
 from ddg.data import Dataset, compact
 from ddg.data import _arrays as arrays_mod
@@ -177,9 +178,7 @@ def main() -> None:
             f"one scene's bundle {before[1] * 1000:.1f} ms",
             flush=True,
         )
-        size = sum(
-            os.stat(os.path.join(d, f)).st_size for d, _, fs in os.walk(args.root) for f in fs
-        )
+        size = dir_bytes(args.root)
         bounded = not args.no_prune
         t0 = time.perf_counter()
         with disk_peak(args.root) as disk:

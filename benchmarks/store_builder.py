@@ -109,9 +109,9 @@ def scene_inputs(index: int, tpl, seed: int = 0) -> dict:
     return kw
 
 
-def _dir_bytes(path: Path, on_disk: bool = False) -> int:
+def dir_bytes(path: Path, on_disk: bool = False) -> int:
     """Bytes of the files under ``path``: their sizes, or (``on_disk``) the blocks they and
-    their folders take, which for a scene's ~58 small files in ~50 folders is ~15 % more."""
+    their folders take, which for a scene's ~58 small files in ~85 folders is ~15 % more."""
     total = 0
     for dirpath, _, names in os.walk(path):
         if on_disk:
@@ -128,7 +128,6 @@ def _dir_bytes(path: Path, on_disk: bool = False) -> int:
 def _worker(root: str, worker: int, workers: int, n: int, deadline: float, budget: int, q, parent):
     tpl = templates()
     w = DatasetWriter(root, orphan_age_s=3600.0, generation={"benchmark": "store_builder"})
-    written = 0
     for i in range(worker, n, workers):
         if time.time() > deadline or shutil.disk_usage(root).free < budget:
             break
@@ -137,7 +136,6 @@ def _worker(root: str, worker: int, workers: int, n: int, deadline: float, budge
         if w.has_scene(synthetic_scene_id(i)):  # before building it: a resume skips fast
             continue
         w.write_scene(**scene_inputs(i, tpl))
-        written += 1
         q.put(1)
     w.close()
     q.put(None)
@@ -149,7 +147,7 @@ def build(
     root.mkdir(parents=True, exist_ok=True)
     DatasetWriter(root, orphan_age_s=3600.0, generation={"benchmark": "store_builder"}).close()
     have = Dataset.open(root).count_scenes()
-    size = _dir_bytes(root, on_disk=True)
+    size = dir_bytes(root, on_disk=True)
     free = shutil.disk_usage(root).free
     per_scene = size / have if have else 3.9e6  # on disk, before compaction
     # stop when what is left would not hold one merged compaction batch plus the reserve
@@ -203,7 +201,7 @@ def build(
         if p.exitcode:
             raise SystemExit(f"a builder worker failed (exit code {p.exitcode})")
     counts = DatasetWriter(root, orphan_age_s=3600.0).close()
-    size, disk = _dir_bytes(root), _dir_bytes(root, on_disk=True)
+    size, disk = dir_bytes(root), dir_bytes(root, on_disk=True)
     print(
         f"done: {counts['scenes']:,} scenes, {counts['grasps']:,} grasps, {size / 1e9:.2f} GB "
         f"({size / max(1, counts['scenes']) / 1e6:.2f} MB/scene; {disk / 1e9:.2f} GB on disk) "
@@ -219,7 +217,7 @@ def measure(root: Path) -> None:
             continue
         n = Dataset.open(path).count_scenes()
         files = sum(len(f) for _, _, f in os.walk(path / "arrays"))
-        b = _dir_bytes(path / "arrays")
+        b = dir_bytes(path / "arrays")
         print(f"{name:>6}: {n:,} scenes, {b / n / 1e6:.2f} MB and {files / n:.0f} files per scene")
 
 

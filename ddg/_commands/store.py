@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import dataclasses
+import time
 from pathlib import Path
 from typing import Annotated
 
@@ -87,8 +88,6 @@ class Compact:
     """Print the counts as JSON."""
 
     def run(self) -> int:
-        import time
-
         from ddg.data import compact
 
         t0 = time.perf_counter()

@@ -332,9 +332,8 @@ def compact(
         files_before = _count_files(layout.arrays_dir)
         arrays_before = len(_referenced(query))
         index_before = len(layout.committed_shards())
-        pruned = 0
+        pruned, limit = 0, 1 if bounded else None
         while True:
-            limit = 1 if bounded else None
             remap = _compact_arrays(layout, query, array_scenes, progress, limit) if arrays else {}
             out = _swap_index(layout, target_rows, remap, progress)
             _retire(layout, query)
