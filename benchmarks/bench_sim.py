@@ -2,7 +2,8 @@
 
 (a) The GM1 reference set (``gm1_reference.py``: 500 GM1 grasps from 25 test scenes, evenly
     spaced GM ranks), models compiled once. Each grasp runs under the current ``TrialConfig`` and
-    under the settings before issue #16 (``LEGACY``: MuJoCo's auto Jacobian, the full 2 s hold),
+    under the settings before issue #16 (``LEGACY``: MuJoCo's auto Jacobian, the full 2 s hold,
+    every convex part against the table box instead of the object's support hull),
     alternately, so both see the same machine load. Printed: trials per CPU-second of this
     process (``time.process_time``) for each, their ratio, and the fidelity check: the share of
     grasps whose outcome (success / failure / collided) and whose failure cause agree. Goals:
@@ -33,8 +34,9 @@ from ddg.sim import TrialConfig, build_model, model_for_scene, power_grasp_for_c
 GOAL_TRIALS_PER_CORE_S = 10.0
 GOAL_AGREEMENT = 0.98
 GOAL_RATIO = 1.2
-LEGACY = TrialConfig(jacobian="auto", hold_rest_exit=False)
-"""The trial settings before issue #16 (the same protocol; no early hold exit, dense Jacobian)."""
+LEGACY = TrialConfig(jacobian="auto", hold_rest_exit=False, support_hull=False)
+"""The trial settings before issue #16 (the same protocol; no early hold exit, dense Jacobian,
+every convex part against the table box)."""
 
 
 def _cylinder(r: float, h: float, z0: float = 0.0) -> trimesh.Trimesh:
@@ -50,7 +52,8 @@ def bench_reference(limit: int | None, record: bool) -> None:
     t0 = time.process_time()
     scenes = {sid: scene_from_id(sid) for sid in dict.fromkeys(ref["scene"][:n].tolist())}
     for scene in scenes.values():
-        model_for_scene(scene)
+        for cfg in configs.values():
+            model_for_scene(scene, config=cfg)
     t_build = time.process_time() - t0
     cpu = Counter()
     steps = Counter()

@@ -10,15 +10,18 @@ failure / collided) with today's, and the successes.
 The candidates are MuJoCo solver and timestep settings a trial could take without changing the
 paper's protocol (lift 1 m, hold 2 s, the control rate kept near 100 Hz): a looser solver
 tolerance, fewer Newton iterations, a 2.5 ms step (with a shorter rest exit of the hold), a 3 ms
-step, a looser convex-collision (CCD) tolerance and fewer CCD iterations. None is adopted by
-default; this script is the record of why (see the issue's note). Measured (2-core machine):
-the 2.5 ms step is 1.20× (1.25× with the shorter rest exit) but agrees with the settings before
-issue #16 on 97.9 % of the 482 grasps (98.1 % with today's), below the 98 % rule; the CCD
-settings are 0.98–1.02× on 160 grasps (the constraint solve, not the narrow phase, is most of a
-step: MuJoCo's timers give it 48 %, the narrow phase 28 %). Fewer constraint rows per contact
-change nothing either (200 grasps): frictionless finger–finger contacts 1.00× (4 % cheaper
-steps, 4 % more of them; 98.0 % agreement), no torsional friction on the table and the stand
-0.99× (99.0 %).
+step, a looser convex-collision (CCD) tolerance and fewer CCD iterations. None of those is adopted
+by default; this script is the record of why (see the issue's note). Measured (2-core machine): the
+2.5 ms step is 1.20× (1.25× with the shorter rest exit) but agrees with the settings before issue
+#16 on 97.9 % of the 482 grasps (98.1 % with today's), below the 98 % rule; the CCD settings are
+0.98–1.02× on 160 grasps (the constraint solve, not the narrow phase, is most of a step: MuJoCo's
+timers give it 48 %, the narrow phase 28 %). Fewer constraint rows per contact change nothing
+either (200 grasps): frictionless finger–finger contacts 1.00× (4 % cheaper steps, 4 % more of
+them; 98.0 % agreement), no torsional friction on the table and the stand 0.99× (99.0 %). The
+object's support hull against a plane (``TrialConfig.support_hull``, adopted) is measured here as
+its opposite, "parts on the table box": today's settings are 1.09× faster than it at 98.3 %
+agreement (482 grasps; cause agreement 95.0 %, successes 108 against 110, the changed outcomes
+going both ways: 5 successes lost, 3 gained).
 
 Run: ``.venv/bin/python benchmarks/sim_settings.py [--limit N] [--only ccd]`` (about 3
 CPU-minutes at 482).
@@ -48,10 +51,12 @@ CANDIDATES = {
     "ccd tolerance 1e-4": ({"ccd_tolerance": 1e-4}, TrialConfig()),
     "ccd 1e-4, 10 ccd iterations": ({"ccd_tolerance": 1e-4, "ccd_iterations": 10}, TrialConfig()),
     "tolerance 1e-6, ccd 1e-4": ({"tolerance": 1e-6, "ccd_tolerance": 1e-4}, TrialConfig()),
+    "parts on the table box": ({}, TrialConfig(support_hull=False)),
     "finger-finger condim 1": ({"condim:hand": 1}, TrialConfig()),
     "table and stand condim 3": ({"condim:support": 3}, TrialConfig()),
 }
-"""Name → (MuJoCo option overrides, trial settings). ``condim:hand`` sets the hand geoms'
+"""Name → (MuJoCo option overrides, trial settings). "parts on the table box" is the trial
+before the support hull, kept to measure it. ``condim:hand`` sets the hand geoms'
 contact dimensionality, which only hand–hand contacts use (the object's priority 1 and the
 table's and stand's priority 2 give theirs to every contact with the hand): 1 makes
 finger–finger contacts frictionless, 1 constraint row instead of 4. ``condim:support`` sets the

@@ -294,3 +294,78 @@ def test_workers_can_build_convex_parts_with_a_cold_cache(tmp_path, monkeypatch)
     results = simulate_many(jobs, workers=2, progress=False)
     assert [r.cause for r in results] == ["no_contact", "no_contact"]
     assert any((tmp_path / "cold").rglob("*.npz")), "the workers filled the cold cache"
+
+
+def _shell_parts() -> list[trimesh.Trimesh]:
+    """A cup of 9 convex parts: a base slab and a ring of 8 wall slabs (a shell's wedges)."""
+    parts = [
+        trimesh.creation.box(
+            [0.08, 0.08, 0.01], trimesh.transformations.translation_matrix([0, 0, 0.005])
+        )
+    ]
+    for k in range(8):
+        a = 2 * np.pi * k / 8
+        wall = trimesh.creation.box([0.01, 0.035, 0.08])
+        wall.apply_transform(trimesh.transformations.rotation_matrix(a, [0, 0, 1]))
+        wall.apply_translation([0.045 * np.cos(a), 0.045 * np.sin(a), 0.04])
+        parts.append(wall)
+    return parts
+
+
+def _object_contacts(sm) -> list[tuple[str, str]]:
+    import mujoco
+
+    d, m = sm.data, sm.model
+    names = []
+    for g in d.contact.geom[: d.ncon]:
+        a, b = (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(i)) for i in g)
+        if "object" in a or "object" in b:
+            names.append((a, b))
+    return names
+
+
+def test_the_object_rests_on_the_table_through_its_support_hull(hand):
+    import mujoco
+
+    parts = _shell_parts()
+    pose = (np.zeros(3), np.array([1.0, 0, 0, 0]))
+    hull = build_model(hand, parts, *pose, MASS, 1.0)
+    each = build_model(hand, parts, *pose, MASS, 1.0, support_hull=False)
+    rest = {}
+    for name, sm in (("hull", hull), ("parts", each)):
+        m, d = sm.model, sm.data
+        mujoco.mj_resetData(m, d)
+        fq = sm.ids.free_qpos_adr
+        d.qpos[fq : fq + 3] = d.mocap_pos[sm.ids.mocap_id] = [0.0, 0.0, 0.6]
+        for _ in range(250):  # 0.5 s of settling, the hand far above
+            mujoco.mj_step(m, d)
+        rest[name] = d.xpos[sm.object_body].copy()
+        assert m.body_mass[sm.object_body] == pytest.approx(MASS)
+        contacts = _object_contacts(sm)
+        if name == "hull":
+            # the footprint touches the floor plane at up to 4 points; no part touches the table
+            assert contacts and all(
+                set(c) == {"object/support_hull", "support_floor"} for c in contacts
+            )
+            assert 3 <= len(contacts) <= 4
+            assert int(sm.object_geom_mask.sum()) == len(parts)  # the hull is not an object part
+        else:
+            assert len(contacts) >= 5 and all("table" in c for c in contacts)
+    # at rest on the table top where it was put; the parts' one contact each creeps (~2 mm)
+    np.testing.assert_allclose(rest["hull"], 0.0, atol=5e-4)
+    np.testing.assert_allclose(rest["hull"], rest["parts"], atol=3e-3)
+
+
+def test_the_support_hull_keeps_the_can_trials_outcomes(hand, grasp):
+    for friction, outcome in ((1.0, Outcome.SUCCESS), (0.05, Outcome.FAILURE)):
+        for support in (True, False):
+            sm = build_model(
+                hand,
+                [_can()],
+                np.zeros(3),
+                np.array([1.0, 0, 0, 0]),
+                MASS,
+                friction,
+                support_hull=support,
+            )
+            assert simulate(sm, grasp, TrialConfig(record=False)).outcome == outcome

@@ -119,6 +119,55 @@ def _add_convex_geoms(
             geom.mass = float(masses[i])
 
 
+_SUPPORT_BIT = 2
+"""contype/conaffinity bit of the support hull and its plane (every other geom has bit 1)."""
+
+
+def _add_support_hull(spec: mujoco.MjSpec, body, parts: list, scale: float) -> None:
+    """The object's contact with the table top: its convex hull against a plane at z = 0.
+
+    A rigid body touches a flat support only through its convex hull (no point of the hull lies
+    lower than the lowest vertex, and the plane cannot enter a concavity), so the hull meets
+    the table top exactly where the parts do. MuJoCo gives a mesh on a plane up to 4 contacts
+    spread over the footprint; the parts against the box gave one per touching part (a shell's
+    wedges: about 28 at rest, 110 constraint rows). The parts stop colliding with the world
+    body (the table box; the hand still collides with it), the hull and the plane collide only
+    with each other (bit ``_SUPPORT_BIT``); the hull is massless and invisible.
+    """
+    import trimesh
+
+    verts = np.concatenate([np.asarray(p.vertices, dtype=np.float64) for p in parts]) * scale
+    hull = trimesh.Trimesh(vertices=verts).convex_hull
+    mesh = spec.add_mesh(name="object/support_hull")
+    mesh.uservert = np.asarray(hull.vertices, dtype=np.float64).ravel().tolist()
+    body.add_geom(
+        name="object/support_hull",
+        type=mujoco.mjtGeom.mjGEOM_MESH,
+        meshname=mesh.name,
+        friction=[TABLE_FRICTION, 0.005, 0.0001],
+        condim=4,
+        contype=_SUPPORT_BIT,
+        conaffinity=_SUPPORT_BIT,
+        mass=0.0,
+        group=3,
+        rgba=[0.0, 0.0, 0.0, 0.0],
+    )
+    floor = spec.worldbody.add_body(name="support_floor")
+    floor.add_geom(
+        name="support_floor",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[TABLE_HALF_SIZE[0], TABLE_HALF_SIZE[1], 0.01],
+        friction=[TABLE_FRICTION, 0.005, 0.0001],
+        condim=4,
+        priority=2,
+        contype=_SUPPORT_BIT,
+        conaffinity=_SUPPORT_BIT,
+        group=3,
+        rgba=[0.0, 0.0, 0.0, 0.0],
+    )
+    spec.add_exclude(bodyname1="world", bodyname2="object")
+
+
 def _part_masses(parts: list[trimesh.Trimesh], scale: float, mass: float) -> np.ndarray:
     """Mass of each part, kg: ``mass`` shared out by convex-hull volume."""
     vols = np.array([abs(p.convex_hull.volume) for p in parts]) * scale**3
@@ -138,6 +187,7 @@ def build_model(
     fixture_parts: list[trimesh.Trimesh] | None = None,
     timestep: float = 0.002,
     scene: Scene | None = None,
+    support_hull: bool = True,
 ) -> SimModel:
     """Assemble and compile a trial model.
 
@@ -152,6 +202,10 @@ def build_model(
         fixture_parts: convex parts of a static stand in the object frame, or None.
         timestep: physics step, s (original simulator: 0.002).
         scene: the scene these values came from, kept for reference.
+        support_hull: the object rests on the table through one convex hull of all its parts
+            against a plane at the table top (up to 4 contacts) instead of through every part
+            against the table box (False; see ``_add_support_hull``). A trial on this model
+            uses the model's setting, whatever its ``TrialConfig.support_hull``.
     """
     position = np.asarray(position, dtype=np.float64)
     quat_wxyz = np.asarray(quat_wxyz, dtype=np.float64)
@@ -208,6 +262,8 @@ def build_model(
     obj.add_freejoint(name="object")
     masses = _part_masses(parts, scale, mass)
     _add_convex_geoms(spec, obj, parts, "object", scale, friction, masses, (0.2, 0.5, 0.8, 1), 1)
+    if support_hull:
+        _add_support_hull(spec, obj, parts, scale)
     handles = hand.attach(spec, prefix="hand/")
     try:
         model = spec.compile()
@@ -231,7 +287,7 @@ def build_model(
         object_qpos=int(model.jnt_qposadr[jnt]),
         object_dof=int(model.jnt_dofadr[jnt]),
         table_geom=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "table"),
-        object_geom_mask=model.geom_bodyid == obj_id,
+        object_geom_mask=(model.geom_bodyid == obj_id) & (model.geom_contype != _SUPPORT_BIT),
         geom_link=geom_link,
         hand_geom_mask=hand_mask,
         scene=scene,
@@ -240,7 +296,7 @@ def build_model(
 
 
 @functools.lru_cache(maxsize=32)
-def _cached_model(scene: Scene, hand_name: str, timestep: float) -> SimModel:
+def _cached_model(scene: Scene, hand_name: str, timestep: float, support_hull: bool) -> SimModel:
     from ddg.hands import load_hand
     from ddg.objects import make_object
 
@@ -257,6 +313,7 @@ def _cached_model(scene: Scene, hand_name: str, timestep: float) -> SimModel:
         fixture_parts=list(fixture) if fixture is not None else None,
         timestep=timestep,
         scene=scene,
+        support_hull=support_hull,
     )
 
 
@@ -269,4 +326,4 @@ def model_for_scene(
     ``ObjectModel.convex_parts`` (CoACD, cached on disk); a stand comes from ``fixture_parts``.
     """
     config = config or TrialConfig()
-    return _cached_model(scene, hand, float(config.timestep))
+    return _cached_model(scene, hand, float(config.timestep), bool(config.support_hull))

@@ -124,7 +124,7 @@ class ObjectRecipe:
         )
         return h.hexdigest()
 
-    def build(self, timestep: float = 0.002) -> SimModel:
+    def build(self, timestep: float = 0.002, support_hull: bool = True) -> SimModel:
         """Compile the model (uncached; see :func:`resolve_target` for the cached path)."""
         import trimesh
 
@@ -143,6 +143,7 @@ class ObjectRecipe:
             scale=self.scale,
             fixture_parts=meshes(self.fixture_parts) or None,
             timestep=timestep,
+            support_hull=support_hull,
         )
 
 
@@ -151,10 +152,10 @@ def resolve_target(target, config: TrialConfig) -> SimModel:
     if isinstance(target, SimModel):
         return target
     if isinstance(target, ObjectRecipe):
-        key = (target.key, float(config.timestep))
+        key = (target.key, float(config.timestep), bool(config.support_hull))
         sm = _cache.get(key)
         if sm is None:
-            sm = target.build(config.timestep)
+            sm = target.build(config.timestep, config.support_hull)
             _cache[key] = sm
             while len(_cache) > _CACHE_SIZE:
                 _cache.popitem(last=False)
