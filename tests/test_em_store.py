@@ -84,3 +84,27 @@ def test_train_em_writes_a_checkpoint_that_ranks(tmp_path, capsys):
     image = src.images[0].numpy().transpose(1, 2, 0)
     scores = EMRanker(model, config).score(image, src.grasps[:5].numpy())
     assert scores.shape == (5,) and np.all((scores >= 0) & (scores <= 1))
+
+
+def test_train_em_keeps_a_pre_trained_em3_trunk_frozen_when_asked(tmp_path, capsys):
+    from safetensors.torch import load_file
+
+    trunk = Path(__file__).resolve().parents[1] / "ddg/em/checkpoints/trunks/vgg16_lite.safetensors"
+    out = tmp_path / "em3.safetensors"
+    argv = ["train-em", "--data", str(DEMO), "--out", str(out), "--arch", "em3",
+            "--train-where", ONE_SCENE, "--val-where", "scene_id = 'mug_021-0'", "--epochs", "1",
+            "--batch-size", "50", "--backbone-weights", str(trunk), "--frozen-image-layers", "13",
+            "--json"]  # fmt: skip
+    assert main(argv) == 0
+    json.loads(capsys.readouterr().out)
+    model, config, _ = load_checkpoint(out, hand="dlr2", arch="em3")
+    assert config.frozen_image_layers == 13
+    pre = load_file(str(trunk))
+    convs = [k for k in pre if k.startswith("features.") and k.endswith(".weight")]
+    assert len(convs) == 13
+    state = model.state_dict()
+    for k in convs:  # every conv layer of the trunk as loaded, untouched by the epoch
+        assert np.array_equal(state[k].numpy(), pre[k].numpy()), k
+    bad = ["train-em", "--data", str(DEMO), "--out", str(out), "--frozen-image-layers", "14"]
+    assert main(bad) != 0
+    assert "frozen_image_layers 14 must be in [0, 13]" in capsys.readouterr().err

@@ -56,6 +56,9 @@ class TrainEm:
     """Epochs without a lower validation loss before training stops."""
     backbone_weights: Path | None = None
     """A local torchvision ImageNet weights file for the backbone (else random initialisation)."""
+    frozen_image_layers: int = -1
+    """em1/em3: leading VGG conv layers kept frozen, 0-13 (-1: the arch's default, em1 13 as the
+    paper, em3 0). With 13 and --backbone-weights the trunk's output is computed once per view."""
     hand: str = "dlr2"
     """Hand of the grasps."""
     seed: int = 0
@@ -71,6 +74,12 @@ class TrainEm:
         check_suffix(self.out, (".safetensors", ""), "safetensors weights and a .json sidecar")
         if self.arch == "emg":
             return self._run_emg()
+        config = EMConfig.for_hand(  # a bad value is refused before the store is read
+            load_hand(self.hand),
+            arch=self.arch,
+            preset=self.preset,
+            frozen_image_layers=self.frozen_image_layers,
+        )
         val_root = self.val_data or self.data
         if self.stream:
             from ddg.em import StoreStream
@@ -80,7 +89,6 @@ class TrainEm:
         else:
             train = store_source(self.data, self.train_where, views=self.views)
             val = store_source(val_root, self.val_where)
-        config = EMConfig.for_hand(load_hand(self.hand), arch=self.arch, preset=self.preset)
         result = train_em(
             config,
             train,
