@@ -483,3 +483,38 @@ def test_a_worker_killed_by_the_os_is_one_clear_error_and_the_store_stays_whole(
         ids = [r["grasp_id"] for r in ds.grasps(columns=["grasp_id"]).to_pylist()]
         assert ds.count_scenes() >= 1
     assert len(ids) == len(set(ids)), "a grasp was written twice"
+
+
+def _send_half_a_result() -> None:
+    """Pool task: write the start of a result message on the worker's result pipe and stall, as
+    a worker does when it is stopped halfway through sending a scene."""
+    import os
+    import struct
+    import sys
+    import time
+
+    frame = sys._getframe()
+    while frame.f_code.co_name != "_process_worker":
+        frame = frame.f_back
+    writer = frame.f_locals["result_queue"]._writer
+    os.write(writer.fileno(), struct.pack("!i", 1 << 20) + b"only the start")
+    time.sleep(120)
+
+
+def test_stopping_the_pool_mid_result_does_not_leave_a_thread_that_blocks_exit():
+    import multiprocessing as mp
+    import time
+    from concurrent.futures import ProcessPoolExecutor
+
+    from ddg.data._generate import _stop_pool
+
+    ex = ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"))
+    pending = {ex.submit(_send_half_a_result)}
+    thread, queue = ex._executor_manager_thread, ex._result_queue
+    time.sleep(8.0)  # the worker starts (spawn: ~2 s) and the manager reads the message's start
+    _stop_pool(ex, pending)
+    thread.join(timeout=10.0)
+    stuck = thread.is_alive()
+    if stuck:  # let this process exit all the same
+        queue._writer.close()
+    assert not stuck, "the executor's manager thread still waits for the rest of a result"
