@@ -130,9 +130,12 @@ def _add_support_hull(spec: mujoco.MjSpec, body, parts: list, scale: float) -> N
     lower than the lowest vertex, and the plane cannot enter a concavity), so the hull meets
     the table top exactly where the parts do. MuJoCo gives a mesh on a plane up to 4 contacts
     spread over the footprint; the parts against the box gave one per touching part (a shell's
-    wedges: about 28 at rest, 110 constraint rows). The parts stop colliding with the world
-    body (the table box; the hand still collides with it), the hull and the plane collide only
-    with each other (bit ``_SUPPORT_BIT``); the hull is massless and invisible.
+    wedges: about 28 contacts at rest, over 100 constraint rows). The parts stop colliding with
+    the world body (the table box; the hand still collides with it), the hull and the plane
+    collide only with each other (bit ``_SUPPORT_BIT``); the hull is massless and invisible.
+    MuJoCo's plane is unbounded: an object pushed past the table's edge (0.6 m from its centre)
+    would not fall, where the box would let it; an approach (at most 1 s at 0.4 m/s) cannot push
+    an object that far.
     """
     import trimesh
 

@@ -84,8 +84,8 @@ class TrialConfig:
     """The object rests on the table through its convex hull against a plane (up to 4
     contacts) instead of through each convex part against the table box (False: the settings
     before; see ``ddg.sim._assembly._add_support_hull``). The model is built, and cached, per
-    value. Measured on the 482-grasp GM1 reference set: 1.09x trials per core-second, outcome
-    agreement 98.3 % (``benchmarks/sim_settings.py``)."""
+    value. Measured on the 482-grasp GM1 reference set: 1.09-1.10x trials per core-second,
+    outcome agreement 98.3 % (``benchmarks/sim_settings.py``)."""
     approach_speed: float = 0.4
     """Wrist speed along the approach path, m/s (ours; rotation counts 0.1 m per rad)."""
     approach_min_duration: float = 0.25
