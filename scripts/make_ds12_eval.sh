@@ -17,8 +17,8 @@
 #
 # The generations and the evaluations resume when re-run (the trainings start again). On this
 # project's 2-core machine: the stores ~35 min (the two GMs' generations side by side, one
-# worker each), the EM-G trainings a minute each, the EM1 trainings ~10 and ~25 min, each
-# evaluation ~30 min: about 2 h 10 min in all.
+# worker each), the EM-G trainings a minute each, the EM1 trainings ~10 and ~25 min, the EM3
+# training ~25 min, each evaluation ~30-40 min: about 3 h 10 min in all.
 set -euo pipefail
 OUT=${1:-out/ds12}
 WORKERS=${2:-2}
@@ -62,3 +62,15 @@ $DDG eval-gea --n-cases 300 --full-cases 0 --gm2 --paper-cases --workers "$WORKE
   --em DS12="$OUT/emg_ds12.safetensors" \
   --gm2-em G2_E1_DS1="$OUT/em1_ds1.safetensors" --gm2-em G2_E1_DS12="$OUT/em1_ds12.safetensors" \
   --gm2-em G2_DS12="$OUT/emg_ds12.safetensors" --out "$OUT/eval_em1"
+# 5. The paper's EM3 on DS1 + DS2 (lite: the shipped pre-trained VGG trunk, all 13 conv layers
+#    kept frozen so the trunk runs once per view; the paper trains them, hours on this CPU),
+#    ranking both GMs' candidates: the V8 and V11 rows. EM1 and EM-G again in the same run, so
+#    every row of it shares its trials' physics (the object's support hull since issue #16).
+$DDG train-em --data "$OUT/train" --val-data "$OUT/val" --arch em3 --preset lite --views all \
+  --backbone-weights ddg/em/checkpoints/trunks/vgg16_lite.safetensors --frozen-image-layers 13 \
+  --lr 0.001 --epochs 20 --patience 4 --out "$OUT/em3_ds12.safetensors"
+$DDG eval-gea --n-cases 300 --full-cases 0 --gm2 --paper-cases --workers "$WORKERS" \
+  --em DS12="$OUT/emg_ds12.safetensors" --em E1_DS12="$OUT/em1_ds12.safetensors" \
+  --em E3_DS12="$OUT/em3_ds12.safetensors" \
+  --gm2-em G2_DS12="$OUT/emg_ds12.safetensors" --gm2-em G2_E1_DS12="$OUT/em1_ds12.safetensors" \
+  --gm2-em G2_E3_DS12="$OUT/em3_ds12.safetensors" --out "$OUT/eval_em3"
