@@ -506,13 +506,13 @@ def test_stopping_the_pool_mid_result_does_not_leave_a_thread_that_blocks_exit()
     import time
     from concurrent.futures import ProcessPoolExecutor
 
-    from ddg.data._generate import _stop_pool
+    from ddg._pool import stop_pool
 
     ex = ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"))
     pending = {ex.submit(_send_half_a_result)}
     thread, queue = ex._executor_manager_thread, ex._result_queue
     time.sleep(8.0)  # the worker starts (spawn: ~2 s) and the manager reads the message's start
-    _stop_pool(ex, pending)
+    stop_pool(ex, pending)
     thread.join(timeout=10.0)
     stuck = thread.is_alive()
     if stuck:  # let this process exit all the same

@@ -45,6 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ddg._pool import stop_pool
 from ddg.errors import ConfigError, DatasetError, SensingError
 from ddg.eval._gea_variants import (
     TUNE_NAMES,
@@ -458,10 +459,7 @@ def gea_evaluation(
         with open(out / "cases.jsonl", "a") as sink:
             trials = _run(ex, scene_ids, records, config, sink, bar)
     except BaseException:  # Ctrl-C or an error: stop our own workers, keep what was written
-        procs = list((getattr(ex, "_processes", None) or {}).values())
-        ex.shutdown(wait=False, cancel_futures=True)
-        for proc in procs:
-            proc.terminate()
+        stop_pool(ex)
         raise
     finally:
         if bar is not None:
