@@ -204,25 +204,27 @@ class DensityIndex:
         q = np.where(q[:, :1] < 0.0, -q, q)
         z = np.concatenate([p / self.sigma_p, np.sqrt(self.kappa_q) * q], axis=1)
         z[:, 0] += _SEPARATION * np.asarray(which).reshape(-1)
-        # The tail search first: it finds each pose's nearest kernel, so the bounded search
-        # below runs only where one lies within the cutoff.
-        kf = self._k_tail
-        dist, i1 = self._tree.query(z, k=kf, eps=tail_eps)
-        dist, i1 = dist.reshape(-1, kf), i1.reshape(-1, kf)
-        out = _lse(self._log_kernel(p, q, self._tree_kernel[i1]))
-        near = np.flatnonzero(dist[:, 0] < (1.0 + tail_eps) * self.cutoff)
-        if len(near):
-            _, idx = self._tree.query(z[near], k=self._k, distance_upper_bound=self.cutoff)
-            j = self._tree_kernel[idx.reshape(len(near), self._k)]
-            row, col = np.nonzero(j >= 0)  # the few kernels found, grouped by row
-            if len(row):
-                lk = self._log_kernel(p[near][row], q[near][row], j[row, col])
-                start = np.flatnonzero(np.r_[True, row[1:] != row[:-1]])
-                m = np.maximum.reduceat(lk, start)
-                s = np.add.reduceat(
-                    np.exp(lk - np.repeat(m, np.diff(np.r_[start, len(row)]))), start
-                )
-                out[near[row[start]]] = np.log(s) + m
+        # The bounded search first, on every pose: the kernels within the cutoff, summed
+        # exactly. Only poses with none there (the search ends early for them) take the tail
+        # search, the nearest few kernels wherever they are.
+        _, idx = self._tree.query(z, k=self._k, distance_upper_bound=self.cutoff)
+        j = self._tree_kernel[idx.reshape(len(z), self._k)]
+        row, col = np.nonzero(j >= 0)  # the few kernels found, grouped by row
+        out = np.empty(len(z))
+        if len(row):
+            lk = self._log_kernel(p[row], q[row], j[row, col])
+            start = np.flatnonzero(np.r_[True, row[1:] != row[:-1]])
+            m = np.maximum.reduceat(lk, start)
+            s = np.add.reduceat(np.exp(lk - np.repeat(m, np.diff(np.r_[start, len(row)]))), start)
+            out[row[start]] = np.log(s) + m
+        far = np.ones(len(z), dtype=bool)
+        far[row] = False
+        far = np.flatnonzero(far)
+        if len(far):
+            kf = self._k_tail
+            _, i1 = self._tree.query(z[far], k=kf, eps=tail_eps)
+            i1 = i1.reshape(len(far), kf)
+            out[far] = _lse(self._log_kernel(p[far], q[far], self._tree_kernel[i1]))
         return out.reshape(lead)
 
 
