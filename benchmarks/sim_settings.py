@@ -17,7 +17,11 @@ by default; this script is the record of why (see the issue's note). Measured (2
 0.98–1.02× on 160 grasps (the constraint solve, not the narrow phase, is most of a step: MuJoCo's
 timers give it 48 %, the narrow phase 28 %). Fewer constraint rows per contact change nothing
 either (200 grasps): frictionless finger–finger contacts 1.00× (4 % cheaper steps, 4 % more of
-them; 98.0 % agreement), no torsional friction on the table and the stand 0.99× (99.0 %). The
+them; 98.0 % agreement), no torsional friction on the table and the stand 0.99× (99.0 %). MuJoCo's
+other solver and cone (240 grasps): the CG solver is 0.83× at 96.3 %; pyramidal cones are 1.43×
+but agree on only 86.3 % (44 successes against 59: the pyramid holds less than the Coulomb
+cone it approximates, and the object's friction is the scene's randomised parameter, not ours
+to raise). The
 object's support hull against a plane (``TrialConfig.support_hull``, adopted) is measured here as
 its opposite, "parts on the table box": today's settings are 1.09× faster than it at 98.3 %
 agreement (482 grasps; cause agreement 95.0 %, successes 108 against 110, the changed outcomes
@@ -33,6 +37,7 @@ import argparse
 import time
 from collections import Counter
 
+import mujoco
 import numpy as np
 from gm1_reference import outcome_kind, reference_set
 
@@ -54,6 +59,8 @@ CANDIDATES = {
     "parts on the table box": ({}, TrialConfig(support_hull=False)),
     "finger-finger condim 1": ({"condim:hand": 1}, TrialConfig()),
     "table and stand condim 3": ({"condim:support": 3}, TrialConfig()),
+    "solver CG": ({"solver": int(mujoco.mjtSolver.mjSOL_CG)}, TrialConfig()),
+    "pyramidal cones": ({"cone": int(mujoco.mjtCone.mjCONE_PYRAMIDAL)}, TrialConfig()),
 }
 """Name → (MuJoCo option overrides, trial settings). "parts on the table box" is the trial
 before the support hull, kept to measure it. ``condim:hand`` sets the hand geoms'
