@@ -73,6 +73,22 @@ def test_ddg_png_pattern_lands_in_the_opposite_corner():
     assert png[:150].max() == 0 and png[:, :150].max() == 0
 
 
+def test_ddg_png_median_at_the_kept_pixels_equals_filtering_the_whole_crop():
+    from scipy import ndimage
+
+    rng = np.random.default_rng(3)
+    depth = rng.uniform(0.4, 1.3, (480, 640)).astype(np.float32)
+    depth[rng.random(depth.shape) < 0.3] = 0.0  # holes take part in the median
+    depth[:, 300:] = np.round(depth[:, 300:] * 10) / 10  # ties
+    x, y, w, h = (90, 10, 460, 460)
+    dist = (depth * ray_norms())[y : y + h, x : x + w][::-1, ::-1]
+    full = ndimage.median_filter(dist, size=3, mode="nearest")
+    rr = np.floor(np.arange(224) * (h / 224)).astype(int)
+    cc = np.floor(np.arange(224) * (w / 224)).astype(int)
+    expect = np.clip(np.round(full[np.ix_(rr, cc)] / DDG_MAX_RANGE * 65535), 0, 65535)
+    assert np.array_equal(ddg_depth_png(depth, CARMINE_1_09), expect.astype(np.uint16))
+
+
 def test_png_file_round_trip(tmp_path):
     depth, _ = affine_range_depth()
     png = ddg_depth_png(depth, CARMINE_1_09)
