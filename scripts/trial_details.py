@@ -14,11 +14,18 @@ friction randomisation, the hand's actuators — unchanged), fixed before any re
 
 * ``lift 2 s`` / ``lift 3 s``: the same 1 m rise, slower (peak acceleration 1.5 / 0.6 m/s²);
 * ``settle 0.01``: the closing phase waits until the fingers move below 0.01 rad/s (within the
-  same 0.5 s bound), so the grip has built up before the lift.
+  same 0.5 s bound), so the grip has built up before the lift. Measured since: the bound, not
+  the speed, ends the closing phase in nearly every trial (120 reference grasps: 0.499 s on
+  average, the fingers still at 0.1-0.3 rad/s at its end), so this variant changes only the
+  hold's rest exit (which also waits for ``settle_speed``), not the grip;
 * ``relaxed wrist`` (added after the first three were measured, from looking at the drops'
   contacts: a palm pressing a mug into the table with 517 N, a box with 74 N, while the fingers
   held 10 N each): before closing, the wrist's target moves to where the wrist is, so a hand
-  the object blocked on its approach stops pushing (``TrialConfig.relax_wrist``).
+  the object blocked on its approach stops pushing (``TrialConfig.relax_wrist``);
+* ``close 1.5 s`` (added on 2026-12-25, after the finger speeds above showed that ``settle
+  0.01`` never lengthened the closing): the closing phase may last up to 1.5 s instead of
+  0.5 s, ending when the fingers move below 0.05 rad/s, so the grip does build up before the
+  lift.
 
 Rule: on the same val cases (val objects; the case's view and GM1's seed as ``ddg eval-gea
 --split val`` draws them), GM1's top-ranked grasp runs under today's settings and each variant.
@@ -27,8 +34,13 @@ against today's on val. Test cases are never run here.
 
 Result (100 val cases, 2026-12-24): today 51, lift 2 s 52 (p = 1.0), lift 3 s 53 (p = 0.5),
 settle 0.01 51 (p = 1.0), relaxed wrist 49 (5 lost, 3 won, p = 0.73): none is taken to test.
-The drops are the grasps' (fingers that do not oppose each other, or barely touch a thin tool),
-not the trial's lift or closing.
+Re-run on 2026-12-25 with the trials' support hull (issue #16) and the new variant, the same
+100 cases: today 51, lift 2 s 51 (no case changed), lift 3 s 53 (2 won, p = 0.5), settle 0.01
+51 (none changed; 1.24x the steps, all in the hold), relaxed wrist 46 (8 lost, 3 won,
+p = 0.23), close 1.5 s 51 (no case changed; 1.35x the steps): none is taken to test. A grip
+given three times as long to build up changes no outcome, so the drops are the grasps'
+(fingers that do not oppose each other, or barely touch a thin tool), not the trial's lift or
+closing.
 
     .venv/bin/python scripts/trial_details.py [--cases 100] [--workers 2] [--out out/trial_details]
 
@@ -52,6 +64,7 @@ VARIANTS = {
     "lift 3 s": {"lift_duration": 3.0},
     "settle 0.01": {"settle_speed": 0.01},
     "relaxed wrist": {"relax_wrist": True},
+    "close 1.5 s": {"close_duration": 1.5},
 }
 """Name → the TrialConfig fields it changes."""
 SEED = 0
