@@ -21,7 +21,11 @@ them; 98.0 % agreement), no torsional friction on the table and the stand 0.99×
 other solver and cone (240 grasps): the CG solver is 0.83× at 96.3 %; pyramidal cones are 1.43×
 but agree on only 86.3 % (44 successes against 59: the pyramid holds less than the Coulomb
 cone it approximates, and the object's friction is the scene's randomised parameter, not ours
-to raise). The
+to raise). A faster lift of the same 1 m (482 grasps; the paper gives no lift speed): in 1.0 s
+1.06× at 99.8 % (107 successes against 108), in 0.8 s 1.15× at 98.8 % but one-sided (102
+against 108: all 6 changed outcomes are successes lost, a harsher test rather than the same
+one); neither is adopted, the first for a 6 % gain that would leave every shipped evaluation
+(measured with the 1.2 s lift) no longer re-created case for case. The
 object's support hull against a plane (``TrialConfig.support_hull``, adopted) is measured here as
 its opposite, "parts on the table box": today's settings are 1.09× faster than it at 98.3 %
 agreement (482 grasps; cause agreement 95.0 %, successes 108 against 110, the changed outcomes
@@ -61,6 +65,8 @@ CANDIDATES = {
     "table and stand condim 3": ({"condim:support": 3}, TrialConfig()),
     "solver CG": ({"solver": int(mujoco.mjtSolver.mjSOL_CG)}, TrialConfig()),
     "pyramidal cones": ({"cone": int(mujoco.mjtCone.mjCONE_PYRAMIDAL)}, TrialConfig()),
+    "lift 1 m in 1.0 s": ({}, TrialConfig(lift_duration=1.0)),
+    "lift 1 m in 0.8 s": ({}, TrialConfig(lift_duration=0.8)),
 }
 """Name → (MuJoCo option overrides, trial settings). "parts on the table box" is the trial
 before the support hull, kept to measure it. ``condim:hand`` sets the hand geoms'

@@ -38,7 +38,7 @@ Re-run on 2026-12-25 with the trials' support hull (issue #16) and the new varia
 100 cases: today 51, lift 2 s 51 (no case changed), lift 3 s 53 (2 won, p = 0.5), settle 0.01
 51 (none changed; 1.24x the steps, all in the hold), relaxed wrist 46 (8 lost, 3 won,
 p = 0.23), close 1.5 s 51 (no case changed; 1.35x the steps): none is taken to test. A grip
-given three times as long to build up changes no outcome, so the drops are the grasps'
+given up to three times as long to build up changes no outcome, so the drops are the grasps'
 (fingers that do not oppose each other, or barely touch a thin tool), not the trial's lift or
 closing.
 
