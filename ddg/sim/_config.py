@@ -95,7 +95,10 @@ class TrialConfig:
     rotation_length: float = 0.1
     """Path length charged per radian of wrist rotation when timing the approach, m/rad."""
     close_duration: float = 0.5
-    """Longest closing phase, s (ours); it ends earlier once the fingers have settled."""
+    """Longest closing phase, s (ours); it ends earlier once the fingers have settled, which is
+    rare: on 120 GM1 reference grasps it lasted 0.499 s on average, the fingers still moving at
+    0.1-0.3 rad/s, and allowing up to 1.5 s changed no top grasp's outcome on 100 val cases
+    (``scripts/trial_details.py``)."""
     close_ramp: float = 0.2
     """Time over which the joint targets ramp from the final waypoint to the closed targets, s."""
     settle_speed: float = 0.05
