@@ -218,14 +218,13 @@ def ddg_depth_png(frame_or_depth, intrinsics: Intrinsics | None = None) -> np.nd
     depth, intr = _depth_of(frame_or_depth, intrinsics)
     _check_crop(intr)
     x, y, w, h = CROP_ROI
-    dist = (depth[y : y + h, x : x + w] * _ray_lengths(intr)[y : y + h, x : x + w])[::-1, ::-1]
-    rows = np.floor(np.arange(EM_SIZE) * (h / EM_SIZE)).astype(np.int64)
-    cols = np.floor(np.arange(EM_SIZE) * (w / EM_SIZE)).astype(np.int64)
-    nbr = [
-        dist[np.ix_(np.clip(rows + dr, 0, h - 1), np.clip(cols + dc, 0, w - 1))]
-        for dr in (-1, 0, 1)
-        for dc in (-1, 0, 1)
-    ]
+    rows, cols = crop_source_pixels(flip=True)
+    lengths = _ray_lengths(intr)
+    nbr = []
+    for dr in (-1, 0, 1):  # the 3 x 3 neighbourhood, the crop's edge replicated
+        for dc in (-1, 0, 1):
+            sel = np.ix_(np.clip(rows + dr, y, y + h - 1), np.clip(cols + dc, x, x + w - 1))
+            nbr.append(depth[sel] * lengths[sel])
     small = np.partition(np.stack(nbr), 4, axis=0)[4]  # the median of the 9
     return np.clip(np.round(small / DDG_MAX_RANGE * 65535.0), 0, 65535).astype(np.uint16)
 
